@@ -1,0 +1,1 @@
+"""lerobot-sirius: human-in-the-loop robot learning during deployment, on LeRobot."""

@@ -1,0 +1,3 @@
+from lerobot_sirius.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,131 @@
+"""Sirius round datasets on top of LeRobotDataset v3: the ``class`` and ``round`` features.
+
+Writing goes through LeRobotDataset itself (``create``, ``add_frame``, ``save_episode``); the only
+addition is that PREINTV is derived from the episode's ROBOT/INTV labels just before the episode is
+saved. Reading the labels of a whole dataset goes straight to the parquet files and reads only the
+label columns, so it never decodes frames or videos.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_sirius.episodes import EpisodeTable, FrameLabels
+from lerobot_sirius.labels import CLASS_FEATURE, ROUND_FEATURE, DataClass, SiriusDataError, relabel_preintv, validate_codes
+
+SUCCESS_FEATURE = "next.success"
+LABEL_FEATURES: dict[str, dict] = {
+    CLASS_FEATURE: {"dtype": "int64", "shape": (1,), "names": None},
+    ROUND_FEATURE: {"dtype": "int64", "shape": (1,), "names": None},
+}
+DEFAULT_PREINTV_FRAMES = 15
+
+
+def sirius_features(features: dict[str, dict]) -> dict[str, dict]:
+    """The given observation/action features plus ``class`` and ``round``."""
+    clash = set(features) & set(LABEL_FEATURES)
+    if clash:
+        raise SiriusDataError(f"features {sorted(clash)} are reserved for Sirius labels")
+    return {**features, **LABEL_FEATURES}
+
+
+def create_round_dataset(
+    repo_id: str,
+    root: str | Path,
+    fps: int,
+    features: dict[str, dict],
+    *,
+    robot_type: str | None = None,
+    use_videos: bool = True,
+    image_writer_threads: int = 0,
+) -> LeRobotDataset:
+    """Create an empty LeRobotDataset with the Sirius label features; refuses an existing ``root``."""
+    root = Path(root)
+    if root.exists():
+        raise SiriusDataError(f"{root}: a dataset already exists there; pass --resume to append to it")
+    return LeRobotDataset.create(
+        repo_id=repo_id,
+        fps=fps,
+        features=sirius_features(features),
+        root=root,
+        robot_type=robot_type,
+        use_videos=use_videos,
+        image_writer_threads=image_writer_threads,
+    )
+
+
+def label_frame(frame: dict, data_class: DataClass | int, round_index: int) -> dict:
+    """``frame`` with its ``class`` and ``round`` entries set, ready for ``LeRobotDataset.add_frame``."""
+    frame[CLASS_FEATURE] = np.array([int(data_class)], dtype=np.int64)
+    frame[ROUND_FEATURE] = np.array([int(round_index)], dtype=np.int64)
+    return frame
+
+
+def save_episode(dataset: LeRobotDataset, preintv_frames: int = DEFAULT_PREINTV_FRAMES) -> None:
+    """Relabel PREINTV in the buffered episode (design.md section 2), then save it with LeRobot."""
+    buffer = dataset.episode_buffer
+    if buffer is None or buffer["size"] == 0:
+        raise SiriusDataError(f"{dataset.root}: no frames buffered, nothing to save")
+    classes = np.array([int(np.asarray(c).reshape(-1)[0]) for c in buffer[CLASS_FEATURE]], dtype=np.int64)
+    relabelled = relabel_preintv(classes, preintv_frames)
+    buffer[CLASS_FEATURE] = [np.array([c], dtype=np.int64) for c in relabelled]
+    dataset.save_episode()
+
+
+def load_info(root: str | Path) -> dict:
+    """``meta/info.json`` of a dataset root, with a clear error when ``root`` is not a dataset."""
+    path = Path(root) / "meta" / "info.json"
+    if not path.is_file():
+        raise SiriusDataError(f"{root}: not a LeRobot dataset (no meta/info.json)")
+    return json.loads(path.read_text())
+
+
+def check_label_features(info: dict, source: str | Path) -> None:
+    """Raise a one-line error when ``class`` (or ``round``) is missing or has the wrong dtype/shape."""
+    features = info.get("features", {})
+    for name, spec in LABEL_FEATURES.items():
+        if name not in features:
+            if name == ROUND_FEATURE:
+                continue
+            raise SiriusDataError(f"{source}: feature '{name}' is missing; Sirius datasets label every frame")
+        got = features[name]
+        if got.get("dtype") != spec["dtype"] or tuple(got.get("shape", ())) != spec["shape"]:
+            raise SiriusDataError(
+                f"{source}: feature '{name}' must be {spec['dtype']} with shape {spec['shape']}, "
+                f"got {got.get('dtype')} with shape {tuple(got.get('shape', ()))}"
+            )
+
+
+def read_labels(root: str | Path) -> FrameLabels:
+    """Label columns of every frame of the dataset at ``root``, read from its parquet files only."""
+    root = Path(root)
+    info = load_info(root)
+    check_label_features(info, root)
+    paths = sorted((root / "data").glob("*/*.parquet"))
+    if not paths:
+        raise SiriusDataError(f"{root}: dataset has no data files (was it finalized?)")
+    wanted = ["index", "episode_index", "frame_index", CLASS_FEATURE]
+    optional = [c for c in (ROUND_FEATURE, SUCCESS_FEATURE) if c in info["features"]]
+    table = pq.ParquetDataset(paths).read(columns=wanted + optional)
+    cols = {name: table.column(name).to_numpy() for name in table.column_names}
+    order = np.argsort(cols["index"], kind="stable")
+    cols = {name: values[order] for name, values in cols.items()}
+    n = order.size
+    return FrameLabels(
+        index=cols["index"].astype(np.int64),
+        episode_index=cols["episode_index"].astype(np.int64),
+        frame_index=cols["frame_index"].astype(np.int64),
+        data_class=validate_codes(cols[CLASS_FEATURE], str(root)),
+        round=cols[ROUND_FEATURE].astype(np.int64) if ROUND_FEATURE in cols else np.zeros(n, dtype=np.int64),
+        success=cols[SUCCESS_FEATURE].astype(bool) if SUCCESS_FEATURE in cols else None,
+    )
+
+
+def read_episodes(root: str | Path) -> EpisodeTable:
+    """Per-episode summary (round, length, interventions, demo flag, success) of the dataset at ``root``."""
+    return EpisodeTable.from_labels(read_labels(root))

@@ -1,0 +1,1 @@
+"""Operators that watch the robot and take over: simulated, SpaceMouse, keyboard, gamepad."""

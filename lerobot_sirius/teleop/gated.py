@@ -1,0 +1,54 @@
+"""The contract between the record loop and whoever may take over from the robot.
+
+A gated teleoperator is a LeRobot ``Teleoperator`` that, each control step, is shown the current
+observation and the action the robot policy proposes, and answers whether it is in control and, if
+so, with which action. Human devices (SpaceMouse, keyboard, gamepad) ignore what they are shown and
+report what the person does; the simulated operator uses it to decide when to step in. Episode
+control (mark success or failure, re-record, stop the session) comes through ``episode_events``.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from lerobot.teleoperators.teleoperator import Teleoperator
+
+
+class EpisodeEvent(str, Enum):
+    """Operator requests the record loop acts on after the current step."""
+
+    SUCCESS = "success"
+    FAILURE = "failure"
+    RERECORD = "rerecord"
+    STOP = "stop"
+
+
+@dataclass
+class OperatorCommand:
+    """One step's answer: whether the operator is in control, and their action (a flat float32 array)."""
+
+    active: bool
+    action: np.ndarray | None = None
+
+
+class GatedTeleoperator(Teleoperator, abc.ABC):
+    """A ``Teleoperator`` that can also gate control between itself and a robot policy."""
+
+    @abc.abstractmethod
+    def reset_episode(self, seed: int | None = None) -> None:
+        """Called at every episode start (after the environment or robot was reset)."""
+
+    @abc.abstractmethod
+    def gate(self, observation: dict, robot_action: np.ndarray | None) -> OperatorCommand:
+        """Decide this step's control. ``robot_action`` is None when no policy runs (demonstrations)."""
+
+    def episode_events(self) -> set[EpisodeEvent]:
+        """Events raised since the last call (default: none)."""
+        return set()
+
+    def bindings(self) -> dict[str, str]:
+        """Human-readable controls, printed by the record loop at start (default: none)."""
+        return {}

@@ -1,0 +1,132 @@
+"""Class weights w(c) = P*(c) / P(c) (design.md section 3).
+
+``P(c)`` is the share of class ``c`` among the sampling units of the training memory (one unit per
+frame, or per window start for sequence policies). ``P*(c)`` is the target share of each scheme:
+
+- ``sirius``: P*(INTV) = p_intv, P*(PREINTV) = p_preintv, P*(DEMO) = P(DEMO), and ROBOT takes what
+  is left, P*(ROBOT) = 1 - P*(INTV) - P*(PREINTV) - P*(DEMO).
+- ``iwr``: INTV gets p_intv; every other frame shares 1 - p_intv in proportion to its count.
+- ``uniform``: P* = P, so w = 1.
+
+Edge cases: a class with no units gets no target mass (ROBOT, the remainder class, absorbs what an
+absent class would have taken, and otherwise the remaining targets are renormalised); a negative
+remainder for ROBOT (DEMO share above 1 - p_intv - p_preintv) is clamped to 0 and the targets are
+renormalised; a memory with one class only (e.g. only DEMO) gets w = 1. Absent classes get w = 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from lerobot_sirius.labels import NUM_CLASSES, DataClass, SiriusDataError
+
+
+class Scheme(str, Enum):
+    SIRIUS = "sirius"
+    IWR = "iwr"
+    UNIFORM = "uniform"
+
+
+class Mode(str, Enum):
+    """How weights reach the loss: by weighted sampling, or by per-timestep loss weights."""
+
+    SAMPLER = "sampler"
+    LOSS = "loss"
+
+
+@dataclass
+class WeightingConfig:
+    """``--weighting.*`` flags."""
+
+    scheme: str = Scheme.SIRIUS.value
+    mode: str = Mode.SAMPLER.value
+    # Target share of intervention frames (the paper's P*(intv)).
+    p_intv: float = 0.5
+    # Target share of pre-intervention frames (paper: 0; the reference code used 0.002).
+    p_preintv: float = 0.0
+    # Re-derive PREINTV at training time with this window (frames); None keeps the recorded labels.
+    preintv_frames: int | None = None
+
+    def __post_init__(self) -> None:
+        schemes = [s.value for s in Scheme]
+        if self.scheme not in schemes:
+            raise SiriusDataError(f"--weighting.scheme={self.scheme!r} is not one of {schemes}")
+        modes = [m.value for m in Mode]
+        if self.mode not in modes:
+            raise SiriusDataError(f"--weighting.mode={self.mode!r} is not one of {modes}")
+        for name in ("p_intv", "p_preintv"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise SiriusDataError(f"--weighting.{name}={value} must lie in [0, 1]")
+        if self.p_intv + self.p_preintv > 1.0:
+            raise SiriusDataError("--weighting.p_intv + --weighting.p_preintv must not exceed 1")
+        if self.preintv_frames is not None and self.preintv_frames < 0:
+            raise SiriusDataError(f"--weighting.preintv_frames={self.preintv_frames} must be >= 0")
+
+
+@dataclass(frozen=True)
+class ClassWeights:
+    """Per-class counts, shares, targets and weights, indexed by :class:`DataClass` code."""
+
+    counts: np.ndarray
+    share: np.ndarray
+    target: np.ndarray
+    weight: np.ndarray
+
+    def as_dict(self) -> dict[str, dict[str, float]]:
+        return {
+            c.label: {
+                "frames": int(self.counts[c]),
+                "share": float(self.share[c]),
+                "target": float(self.target[c]),
+                "weight": float(self.weight[c]),
+            }
+            for c in DataClass
+        }
+
+
+def class_counts(classes: np.ndarray) -> np.ndarray:
+    """Number of units of each class code."""
+    return np.bincount(np.asarray(classes, dtype=np.int64), minlength=NUM_CLASSES)[:NUM_CLASSES]
+
+
+def target_shares(counts: np.ndarray, cfg: WeightingConfig) -> np.ndarray:
+    """P*(c) for each class under ``cfg.scheme`` (sums to 1 unless there are no units)."""
+    counts = np.asarray(counts, dtype=np.float64)
+    total = counts.sum()
+    if total == 0:
+        return np.zeros(NUM_CLASSES)
+    share = counts / total
+    present = counts > 0
+    scheme = Scheme(cfg.scheme)
+    if scheme is Scheme.UNIFORM:
+        return share
+    target = np.zeros(NUM_CLASSES)
+    if scheme is Scheme.SIRIUS:
+        target[DataClass.DEMO] = share[DataClass.DEMO]
+        target[DataClass.INTV] = cfg.p_intv
+        target[DataClass.PREINTV] = cfg.p_preintv
+        target[~present] = 0.0
+        if present[DataClass.ROBOT]:
+            target[DataClass.ROBOT] = max(0.0, 1.0 - target.sum())
+    else:
+        rest = total - counts[DataClass.INTV]
+        target[DataClass.INTV] = cfg.p_intv if present[DataClass.INTV] else 0.0
+        if rest > 0:
+            others = np.arange(NUM_CLASSES) != DataClass.INTV
+            target[others] = (1.0 - target[DataClass.INTV]) * counts[others] / rest
+    mass = target.sum()
+    return target / mass if mass > 0 else share
+
+
+def compute_weights(classes_or_counts: np.ndarray, cfg: WeightingConfig, *, counts: bool = False) -> ClassWeights:
+    """Weights w(c) = P*(c) / P(c) from the class column of the sampling units (or from counts)."""
+    n = np.asarray(classes_or_counts, dtype=np.int64) if counts else class_counts(classes_or_counts)
+    total = n.sum()
+    share = n / total if total else np.zeros(NUM_CLASSES)
+    target = target_shares(n, cfg)
+    weight = np.divide(target, share, out=np.zeros(NUM_CLASSES), where=share > 0)
+    return ClassWeights(counts=n, share=share, target=target, weight=weight)
