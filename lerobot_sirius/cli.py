@@ -10,12 +10,26 @@ from __future__ import annotations
 import importlib
 import sys
 
+from draccus.utils import ParsingError
+
 from lerobot_sirius.labels import SiriusDataError
 
 COMMANDS: dict[str, str] = {
     "stats": "class counts, P(c), P*(c), w(c) and workload metrics of a dataset",
     "memory": "plan or apply episode eviction to a fixed-size memory",
+    "train": "train a policy (bc_rnn) with Sirius weighting on LeRobot's training loop",
+    "viz": "rerun: intervention timelines, workload per round, rollout playback",
+    "push": "push a round/memory dataset or a trained policy to a hub",
+    "pull": "pull a dataset or a policy from a hub into a local root",
 }
+
+# Boolean switches that may be given bare (``--json``) as well as draccus-style (``--json=true``).
+BARE_SWITCHES = ("--json", "--resume", "--serve")
+
+
+def expand_switches(argv: list[str]) -> list[str]:
+    """Turn bare boolean switches into the ``--flag=true`` form draccus expects."""
+    return [f"{arg}=true" if arg in BARE_SWITCHES else arg for arg in argv]
 
 
 def usage() -> str:
@@ -29,16 +43,23 @@ def main(argv: list[str] | None = None) -> int:
     if not argv or argv[0] in ("-h", "--help", "help"):
         print(usage())
         return 0
-    name, rest = argv[0], argv[1:]
+    name, rest = argv[0], expand_switches(argv[1:])
     if name not in COMMANDS:
         print(f"lerobot-sirius: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
         return 2
     module = importlib.import_module(f"lerobot_sirius.commands.{name}")
     try:
         return int(module.main(rest) or 0)
-    except SiriusDataError as err:
-        print(f"lerobot-sirius {name}: error: {err}", file=sys.stderr)
+    except (SiriusDataError, ParsingError) as err:
+        print(f"lerobot-sirius {name}: error: {root_cause(err)}", file=sys.stderr)
         return 1
+
+
+def root_cause(err: BaseException) -> BaseException:
+    """The SiriusDataError behind a draccus ParsingError (draccus wraps errors raised in configs)."""
+    while not isinstance(err, SiriusDataError) and err.__cause__ is not None:
+        err = err.__cause__
+    return err
 
 
 if __name__ == "__main__":

@@ -16,7 +16,14 @@ import pyarrow.parquet as pq
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.episodes import EpisodeTable, FrameLabels
-from lerobot_sirius.labels import CLASS_FEATURE, ROUND_FEATURE, DataClass, SiriusDataError, relabel_preintv, validate_codes
+from lerobot_sirius.labels import (
+    CLASS_FEATURE,
+    ROUND_FEATURE,
+    DataClass,
+    SiriusDataError,
+    relabel_preintv,
+    validate_codes,
+)
 
 SUCCESS_FEATURE = "next.success"
 LABEL_FEATURES: dict[str, dict] = {

@@ -1,4 +1,4 @@
-"""Fixed-size episode memory: which episodes to keep when the memory exceeds its capacity (design.md section 4).
+"""Fixed-size episode memory: which episodes stay when the memory exceeds its capacity (design.md 4).
 
 Capacity counts episodes. Warm-start demonstrations are protected by default (kept, but counted).
 Strategies are named for what they evict first:
@@ -16,7 +16,7 @@ The intervention score is the share of INTV frames (``ratio``) or the number of 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
@@ -24,7 +24,7 @@ from lerobot_sirius.episodes import EpisodeTable
 from lerobot_sirius.labels import SiriusDataError
 
 
-class Strategy(str, Enum):
+class Strategy(StrEnum):
     LFI = "lfi"
     MFI = "mfi"
     FIFO = "fifo"
@@ -33,7 +33,7 @@ class Strategy(str, Enum):
     NONE = "none"
 
 
-class Score(str, Enum):
+class Score(StrEnum):
     RATIO = "ratio"
     COUNT = "count"
 
@@ -72,7 +72,12 @@ class MemoryPlan:
     scores: dict[int, float] = field(default_factory=dict)
 
     def as_dict(self) -> dict:
-        return {"strategy": self.strategy, "capacity": self.capacity, "kept": self.kept, "evicted": self.evicted}
+        return {
+            "strategy": self.strategy,
+            "capacity": self.capacity,
+            "kept": self.kept,
+            "evicted": self.evicted,
+        }
 
 
 def intervention_scores(episodes: EpisodeTable, score: str) -> np.ndarray:
@@ -108,8 +113,8 @@ def plan_memory(episodes: EpisodeTable, cfg: MemoryConfig) -> MemoryPlan:
         protected = episodes.is_demo if cfg.keep_demos else np.zeros(len(episodes), dtype=bool)
         if protected.sum() > cfg.capacity:
             raise SiriusDataError(
-                f"--memory.capacity={cfg.capacity} is below the {int(protected.sum())} protected demo episodes; "
-                "raise the capacity or pass --memory.keep_demos=false"
+                f"--memory.capacity={cfg.capacity} is below the {int(protected.sum())} protected demo "
+                "episodes; raise the capacity or pass --memory.keep_demos=false"
             )
         evict_rows = eviction_order(episodes, all_rows[~protected], cfg)[:over]
     keep_mask = np.ones(len(episodes), dtype=bool)

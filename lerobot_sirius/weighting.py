@@ -17,20 +17,20 @@ renormalised; a memory with one class only (e.g. only DEMO) gets w = 1. Absent c
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
 from lerobot_sirius.labels import NUM_CLASSES, DataClass, SiriusDataError
 
 
-class Scheme(str, Enum):
+class Scheme(StrEnum):
     SIRIUS = "sirius"
     IWR = "iwr"
     UNIFORM = "uniform"
 
 
-class Mode(str, Enum):
+class Mode(StrEnum):
     """How weights reach the loss: by weighted sampling, or by per-timestep loss weights."""
 
     SAMPLER = "sampler"
@@ -122,7 +122,9 @@ def target_shares(counts: np.ndarray, cfg: WeightingConfig) -> np.ndarray:
     return target / mass if mass > 0 else share
 
 
-def compute_weights(classes_or_counts: np.ndarray, cfg: WeightingConfig, *, counts: bool = False) -> ClassWeights:
+def compute_weights(
+    classes_or_counts: np.ndarray, cfg: WeightingConfig, *, counts: bool = False
+) -> ClassWeights:
     """Weights w(c) = P*(c) / P(c) from the class column of the sampling units (or from counts)."""
     n = np.asarray(classes_or_counts, dtype=np.int64) if counts else class_counts(classes_or_counts)
     total = n.sum()

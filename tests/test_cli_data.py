@@ -1,0 +1,141 @@
+"""`lerobot-sirius stats` and `lerobot-sirius memory` through the installed console script."""
+
+import json
+import subprocess
+
+import numpy as np
+import pandas as pd
+import pytest
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_sirius.cli import main
+from lerobot_sirius.labels import DataClass
+from lerobot_sirius.synthetic import write_dataset
+
+D, R, I, P = (int(c) for c in DataClass)
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    """The installed console script in a real subprocess (exit code, stdout, stderr)."""
+    return subprocess.run(["lerobot-sirius", *args], capture_output=True, text=True, timeout=120)
+
+
+def run_inline(capsys, *args: str) -> subprocess.CompletedProcess:
+    """The same entry point in this process (saves the import time of a subprocess)."""
+    code = main(list(args))
+    captured = capsys.readouterr()
+    return subprocess.CompletedProcess(list(args), code, captured.out, captured.err)
+
+
+@pytest.fixture(scope="module")
+def rounds_dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data") / "rounds"
+    episodes = [[D] * 40] * 2 + [[R] * 30 + [I] * 10] * 3 + [[R] * 35 + [I] * 5] * 3
+    return write_dataset(root, episodes, rounds=[0, 0, 1, 1, 1, 2, 2, 2], success=[True] * 7 + [False])
+
+
+def test_stats_json(rounds_dataset, capsys):
+    out = run_inline(capsys, "stats", f"--dataset.root={rounds_dataset}", "--sampler.draws=100000", "--json")
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["frames"] == 320 and report["episodes"] == 8 and report["scheme"] == "sirius"
+    classes = report["classes"]
+    assert set(classes) == {"demo", "robot", "intv", "preintv"}
+    assert classes["intv"]["frames"] == 45 and classes["demo"]["frames"] == 80
+    assert classes["preintv"]["frames"] == 6 * 15
+    assert classes["intv"]["target"] == pytest.approx(0.5)
+    assert classes["demo"]["target"] == pytest.approx(classes["demo"]["share"])
+    for name, share in report["sampled"].items():
+        assert share == pytest.approx(classes[name]["target"], abs=0.01)
+    work = report["workload"]
+    assert work["intervention_ratio"] == pytest.approx(45 / 240)
+    assert work["intervention_frequency"] == pytest.approx(1.0)
+    assert work["mean_intervention_length"] == pytest.approx(7.5)
+    assert work["team_success_rate"] == pytest.approx(5 / 6)
+    assert report["rounds"]["2"]["workload"]["intervention_ratio"] == pytest.approx(15 / 120)
+    assert report["rounds"]["0"]["workload"]["intervention_ratio"] is None
+
+
+def test_stats_table_and_schemes(rounds_dataset, capsys):
+    out = run_inline(
+        capsys,
+        "stats",
+        f"--dataset.root={rounds_dataset}",
+        "--weighting.scheme=iwr",
+        "--weighting.preintv_frames=5",
+    )
+    assert out.returncode == 0, out.stderr
+    assert "scheme=iwr" in out.stdout and "per round" in out.stdout
+    report = json.loads(
+        run_inline(
+            capsys, "stats", f"--dataset.root={rounds_dataset}", "--weighting.preintv_frames=5", "--json"
+        ).stdout
+    )
+    assert report["classes"]["preintv"]["frames"] == 6 * 5
+
+
+def test_memory_plan_and_materialise(rounds_dataset, tmp_path, capsys):
+    out = run_inline(
+        capsys,
+        "memory",
+        f"--dataset.root={rounds_dataset}",
+        "--memory.capacity=5",
+        "--memory.strategy=lfi",
+        "--json",
+    )
+    assert out.returncode == 0, out.stderr
+    plan = json.loads(out.stdout)
+    assert plan["strategy"] == "lfi" and plan["capacity"] == 5
+    assert plan["evicted"] == [5, 6, 7]
+    assert plan["kept"] == [0, 1, 2, 3, 4]
+    out = run_inline(
+        capsys,
+        "memory",
+        f"--dataset.root={rounds_dataset}",
+        "--memory.capacity=5",
+        "--memory.strategy=mfi",
+        f"--output.root={tmp_path / 'mem'}",
+    )
+    assert out.returncode == 0, out.stderr
+    assert "evicted" in out.stdout and "wrote 5 episodes" in out.stdout
+    assert LeRobotDataset("local/mem", root=tmp_path / "mem").num_episodes == 5
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["stats", "--dataset.root={missing}"], "not a LeRobot dataset"),
+        (["memory", "--dataset.root={root}", "--memory.capacity=1"], "below the 2 protected demo episodes"),
+        (["stats", "--dataset.root={root}", "--weighting.scheme=bogus"], "--weighting.scheme"),
+        (["stats"], "--dataset.root"),
+    ],
+)
+def test_bad_input_one_line_error(rounds_dataset, tmp_path, capsys, args, message):
+    args = [a.format(root=rounds_dataset, missing=tmp_path / "nothing") for a in args]
+    out = run_inline(capsys, *args)
+    assert out.returncode != 0
+    assert message in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_out_of_range_codes_are_rejected(tmp_path):
+    root = write_dataset(tmp_path / "ds", [[R] * 5])
+    path = next((root / "data").glob("*/*.parquet"))
+    frame = pd.read_parquet(path)
+    frame["class"] = np.array([1, 1, 9, 1, 1], dtype=np.int64)
+    frame.to_parquet(path)
+    out = run("stats", f"--dataset.root={root}")
+    assert out.returncode == 1
+    assert "unknown codes [9]" in out.stderr and str(root) in out.stderr
+
+
+def test_console_script_exit_codes(rounds_dataset):
+    out = run("--help")
+    assert out.returncode == 0 and "stats" in out.stdout and "memory" in out.stdout
+    assert run("nonsense").returncode == 2
+    out = run("memory", f"--dataset.root={rounds_dataset}", "--memory.capacity=1")
+    assert out.returncode == 1
+    assert out.stderr.strip().splitlines() == [
+        "lerobot-sirius memory: error: --memory.capacity=1 is below the 2 protected demo episodes; "
+        "raise the capacity or pass --memory.keep_demos=false"
+    ]
