@@ -2,8 +2,13 @@
 
 Both are thin wrappers over ``lerobot.datasets.dataset_tools`` (``merge_datasets`` is LeRobot's
 aggregation; ``delete_episodes`` rewrites data, videos and episode metadata with new indices). They
-add what Sirius needs on top: a clear error for a path that is not a dataset, the label check, and
-copying (rather than failing) when a plan evicts nothing.
+add what Sirius needs on top: a clear error for a path that is not a dataset, the label check,
+copying (rather than failing) when a plan evicts nothing, and one repair. LeRobot 0.4.4's aggregation
+packs the episode metadata of a source into the destination's current file but records the
+*source's* file indices shifted by an offset; a source whose episodes span several metadata files (as
+our recorder writes them, one file per durably saved episode) then yields rows that point at files
+that do not exist, and ``delete_episodes`` fails on them. ``merge_rounds`` points every metadata row
+back at the file that holds it.
 """
 
 from __future__ import annotations
@@ -11,6 +16,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pyarrow as pa
+import pyarrow.parquet as pq
 from lerobot.datasets import dataset_tools
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -38,7 +45,20 @@ def merge_rounds(roots: list[str | Path], output_root: str | Path, repo_id: str 
         shutil.copytree(datasets[0].root, output_root)
     else:
         dataset_tools.merge_datasets(datasets, repo_id or f"local/{output_root.name}", output_dir=output_root)
+        relocate_episode_metadata(output_root)
     return output_root
+
+
+def relocate_episode_metadata(root: Path) -> None:
+    """Set each episode-metadata row's chunk/file index to the metadata file the row is stored in."""
+    for path in sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet")):
+        chunk = int(path.parent.name.removeprefix("chunk-"))
+        file = int(path.stem.removeprefix("file-"))
+        table = pq.read_table(path)
+        for name, value in (("meta/episodes/chunk_index", chunk), ("meta/episodes/file_index", file)):
+            column = pa.array([value] * table.num_rows, type=table.schema.field(name).type)
+            table = table.set_column(table.schema.get_field_index(name), name, column)
+        pq.write_table(table, path)
 
 
 def materialize(

@@ -1,0 +1,1 @@
+"""Warm start plus rounds of gated deployment and learning: ``lerobot-sirius rounds``."""

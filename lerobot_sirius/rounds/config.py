@@ -1,0 +1,132 @@
+"""Configuration of ``lerobot-sirius rounds`` (a YAML file via ``--config_path``, flags override it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+
+from lerobot.configs.policies import PreTrainedConfig
+
+from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
+from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.memory import MemoryConfig
+from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
+from lerobot_sirius.teleop.config import GatedTeleopConfig
+from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
+from lerobot_sirius.weighting import Scheme, WeightingConfig
+
+
+class Method(StrEnum):
+    """Learning method of the run: Sirius weights, IWR weights, or plain BC-RNN (uniform weights)."""
+
+    SIRIUS = "sirius"
+    IWR = "iwr"
+    BC = "bc"
+
+
+METHOD_SCHEMES = {Method.SIRIUS: Scheme.SIRIUS, Method.IWR: Scheme.IWR, Method.BC: Scheme.UNIFORM}
+
+
+@dataclass
+class WarmStartConfig:
+    """Round 0: M demonstrations by the operator's expert, or an existing demo dataset."""
+
+    num_demos: int = 30
+    dataset: Path | None = None
+
+
+@dataclass
+class DeploymentConfig:
+    """How long each deployment round runs."""
+
+    # Paper protocol: a round ends after the episode in which its INTV frames reach this share of the
+    # demo frames (1/3). Set num_episodes instead for a fixed number of episodes per round.
+    intv_fraction: float | None = 1 / 3
+    num_episodes: int | None = None
+    # Safety cap for the INTV rule (a policy that never needs help would otherwise deploy forever).
+    max_episodes: int = 60
+    # In parallel mode the deployment switches to a newly finished policy at an episode start; the
+    # newest policy is looked for every this many episodes.
+    policy_check_episodes: int = 1
+
+    def __post_init__(self) -> None:
+        if (self.intv_fraction is None) == (self.num_episodes is None):
+            raise SiriusDataError(
+                "give exactly one of --deployment.intv_fraction or --deployment.num_episodes"
+            )
+        if self.max_episodes < 1 or self.policy_check_episodes < 1:
+            raise SiriusDataError(
+                "--deployment.max_episodes and --deployment.policy_check_episodes must be >= 1"
+            )
+
+
+@dataclass
+class RoundsTrainConfig:
+    """Training budget of each policy (LeRobot's training loop, see ``lerobot-sirius train``)."""
+
+    steps: int = 2000
+    batch_size: int = 16
+    num_workers: int = 0
+    save_freq: int = 1000
+    log_freq: int = 200
+    seed: int = 1000
+    # Start pi_(k+1) from pi_k's weights (faster rounds); false trains every policy from scratch.
+    init_from_previous: bool = True
+
+
+@dataclass
+class RoundsEvalConfig:
+    """Autonomous success of every policy: N seeded trials of the policy alone."""
+
+    n_episodes: int = 20
+    n_workers: int = 2
+    seed: int = 100_000
+
+
+@dataclass
+class DataSourceConfig:
+    """``--data.from=DIR``: train and evaluate on another run's round datasets instead of recording.
+
+    ``from`` is a Python keyword, so the field is ``from_dir``; the rounds command accepts both spellings.
+    """
+
+    from_dir: Path | None = None
+
+
+@dataclass
+class RoundsConfig:
+    """Warm start plus ``rounds`` rounds of gated deployment and learning (design.md section 1)."""
+
+    output_dir: Path = Path("outputs/rounds/quickstart")
+    rounds: int = 3
+    method: str = Method.SIRIUS.value
+    env: RobosuiteEnvConfig = field(default_factory=RobosuiteEnvConfig)
+    teleop: GatedTeleopConfig = field(default_factory=SimulatedOperatorConfig)
+    policy: PreTrainedConfig = field(default_factory=BCRNNConfig)
+    warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
+    deployment: DeploymentConfig = field(default_factory=DeploymentConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
+    weighting: WeightingConfig = field(default_factory=WeightingConfig)
+    train: RoundsTrainConfig = field(default_factory=RoundsTrainConfig)
+    eval: RoundsEvalConfig = field(default_factory=RoundsEvalConfig)
+    data: DataSourceConfig = field(default_factory=DataSourceConfig)
+    # Deploy round r+1 while pi_(r+1) trains (the paper's algorithm); false runs them one after the other.
+    parallel: bool = True
+    # Episode k of round r resets the world with seed + 10_000 * r + k.
+    seed: int = 0
+    # Write a rerun recording of the final memory's intervention timelines.
+    rerun: bool = True
+
+    def __post_init__(self) -> None:
+        methods = [m.value for m in Method]
+        if self.method not in methods:
+            raise SiriusDataError(f"--method={self.method!r} is not one of {methods}")
+        if self.rounds < 0:
+            raise SiriusDataError(f"--rounds={self.rounds} must be >= 0")
+        self.weighting.scheme = METHOD_SCHEMES[Method(self.method)].value
+
+    @property
+    def source_dir(self) -> Path | None:
+        """Output folder of the run whose round datasets this run reuses (``--data.from``)."""
+        return self.data.from_dir

@@ -1,0 +1,75 @@
+"""Where a rounds run keeps its outputs, and which of its stages have finished.
+
+A stage (recording a round, building a memory, training or evaluating a policy) counts as finished
+only once its marker ``stages/<name>.json`` exists; the marker is written last, after the stage's
+outputs are complete on disk. A rerun of the same command skips finished stages and resumes an
+unfinished one (a round dataset is appended to, a training run continues from its last checkpoint).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR
+
+
+@dataclass(frozen=True)
+class RunLayout:
+    root: Path
+
+    def round_dataset(self, r: int) -> Path:
+        """Round ``r``'s recorded dataset (round 0: the warm-start demonstrations)."""
+        return self.root / "rounds" / f"round_{r:03d}"
+
+    def memory(self, r: int) -> Path:
+        """The memory after round ``r``: kept episodes of rounds 0..r, as one dataset."""
+        return self.root / "memory" / f"round_{r:03d}"
+
+    def policy_run(self, k: int) -> Path:
+        """Training run of policy pi_k (LeRobot's ``checkpoints/<step>/pretrained_model`` layout)."""
+        return self.root / "policies" / f"policy_{k:03d}"
+
+    def policy(self, k: int) -> Path:
+        """The final ``pretrained_model`` folder of pi_k."""
+        return self.policy_run(k) / CHECKPOINTS_DIR / LAST_CHECKPOINT_LINK / PRETRAINED_MODEL_DIR
+
+    def eval_result(self, k: int) -> Path:
+        return self.root / "eval" / f"policy_{k:03d}.json"
+
+    @property
+    def results(self) -> Path:
+        return self.root / "results.json"
+
+    @property
+    def plots(self) -> Path:
+        return self.root / "plots"
+
+    @property
+    def recording(self) -> Path:
+        return self.root / "rounds.rrd"
+
+    def marker(self, stage: str) -> Path:
+        return self.root / "stages" / f"{stage}.json"
+
+    def done(self, stage: str) -> bool:
+        return self.marker(stage).is_file()
+
+    def info(self, stage: str) -> dict:
+        """What the stage recorded about itself when it finished."""
+        return json.loads(self.marker(stage).read_text())
+
+    def finish(self, stage: str, info: dict) -> None:
+        """Mark ``stage`` finished (atomically: a crash leaves either no marker or a whole one)."""
+        path = self.marker(stage)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(info, indent=2))
+        os.replace(tmp, path)
+
+    def newest_policy(self, up_to: int) -> int | None:
+        """Index of the newest finished policy pi_k with k <= ``up_to``."""
+        finished = [k for k in range(1, up_to + 1) if self.done(f"train_policy_{k:03d}")]
+        return max(finished) if finished else None

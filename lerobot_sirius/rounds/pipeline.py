@@ -1,0 +1,145 @@
+"""The deployment-learning loop of the paper (Algorithm 1), and what it reports.
+
+Warm start: demos (round 0) -> memory 0 -> pi_1. Then, for r = 1..R: deploy into round r, add it to
+the memory (evicting to capacity) and train pi_(r+1) on memory r. In parallel mode, as in the paper,
+round r+1 is deployed while pi_(r+1) trains on memory r; each deployment episode uses the newest
+policy finished by then (pi_r at first, pi_(r+1) as soon as it is ready). Sequential mode trains
+first and deploys pi_(r+1) afterwards. With ``--data.from`` the round datasets of another run are
+reused (nothing is recorded), so several methods can be compared on the same deployment data.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from lerobot_sirius.configs import DatasetRef
+from lerobot_sirius.dataset import read_episodes, read_labels
+from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.memory_dataset import merge_rounds
+from lerobot_sirius.rounds import stages
+from lerobot_sirius.rounds.config import RoundsConfig
+from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.rounds.report import (
+    RoundResult,
+    plot_intervention_frequency_length,
+    plot_intervention_ratio,
+    plot_success,
+    write_results,
+)
+from lerobot_sirius.viz.figure import save_timeline_figure
+from lerobot_sirius.workload import workload
+
+
+def run_in_parallel(jobs: list[tuple[Callable, tuple]]) -> None:
+    """Run each ``(function, args)`` in its own spawned process; fail if any of them fails."""
+    context = multiprocessing.get_context("spawn")
+    procs = [context.Process(target=fn, args=args, name=fn.__name__) for fn, args in jobs]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join()
+    failed = [p.name for p in procs if p.exitcode != 0]
+    if failed:
+        raise SiriusDataError(f"rounds: worker(s) {failed} failed; rerun the same command to resume")
+
+
+def run_rounds(cfg: RoundsConfig) -> list[RoundResult]:
+    """Run (or resume) the whole experiment and write its reports; returns the per-round rows."""
+    layout = RunLayout(Path(cfg.output_dir))
+    source = RunLayout(Path(cfg.source_dir)) if cfg.source_dir is not None else layout
+    start = time.perf_counter()
+    if source is layout:
+        stages.ensure_demos(cfg, layout)
+    elif not source.done(stages.record_stage(0)):
+        raise SiriusDataError(f"--data.from={source.root}: no finished warm-start round there")
+    stages.ensure_memory(cfg, layout, 0, source)
+    stages.train_and_eval(cfg, layout, 1)
+    for r in range(1, cfg.rounds + 1):
+        if source is not layout:
+            if not source.done(stages.record_stage(r)):
+                raise SiriusDataError(f"--data.from={source.root}: round {r} is not finished there")
+        elif cfg.parallel and r > 1:
+            # Round r deploys while pi_r trains on memory r-1 (the paper's parallel loop).
+            run_in_parallel(
+                [(stages.ensure_deployment, (cfg, layout, r, r)), (stages.train_and_eval, (cfg, layout, r))]
+            )
+        else:
+            stages.ensure_deployment(cfg, layout, r, r)
+        stages.ensure_memory(cfg, layout, r, source)
+        if not (cfg.parallel and source is layout and r < cfg.rounds):
+            # In parallel mode pi_(r+1) trains next to round r+1's deployment instead.
+            stages.train_and_eval(cfg, layout, r + 1)
+    rows = collect_results(cfg, layout, source)
+    write_reports(cfg, layout, source, rows, time.perf_counter() - start)
+    return rows
+
+
+def collect_results(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> list[RoundResult]:
+    """One row per round r = 0..R: memory r, pi_(r+1) trained on it, and round r's deployment."""
+    rows = []
+    for r in range(cfg.rounds + 1):
+        k = r + 1
+        evaluation = layout.info(stages.eval_stage(k))
+        memory = layout.info(stages.memory_stage(r))
+        deployed = source.info(stages.record_stage(r)) if r > 0 else {}
+        work = workload(read_episodes(source.round_dataset(r))) if r > 0 else None
+        rows.append(RoundResult(
+            round=r,
+            policy=f"policy_{k:03d}",
+            success_rate=evaluation["success_rate"],
+            success_ci=tuple(evaluation["success_ci95"]),
+            eval_episodes=cfg.eval.n_episodes,
+            team_success_rate=work.team_success_rate if work else None,
+            intervention_ratio=work.intervention_ratio if work else None,
+            intervention_frequency=work.intervention_frequency if work else None,
+            mean_intervention_length=work.mean_intervention_length if work else None,
+            deployment_episodes=work.episodes if work else 0,
+            deployment_frames=work.frames if work else 0,
+            memory_episodes=memory["episodes"],
+            memory_frames=memory["frames"],
+            class_shares=memory["class_shares"],
+            train_time_s=layout.info(stages.train_stage(k))["train_time_s"],
+            deploy_time_s=deployed.get("time_s", 0.0),
+            deployed_policies=deployed.get("deployed_policies", []),
+        ))  # fmt: skip
+    return rows
+
+
+def write_reports(
+    cfg: RoundsConfig, layout: RunLayout, source: RunLayout, rows: list[RoundResult], wall_s: float
+) -> None:
+    """``results.json``, the plots, the first/last round timelines and the rerun recording."""
+    write_results(layout.results, rows, {
+        "method": cfg.method, "task": cfg.env.task, "num_rounds": cfg.rounds, "parallel": cfg.parallel,
+        "memory": {"capacity": cfg.memory.capacity, "strategy": cfg.memory.strategy},
+        "data_from": None if source is layout else str(source.root), "wall_s": wall_s,
+    })  # fmt: skip
+    plots = layout.plots
+    plots.mkdir(parents=True, exist_ok=True)
+    plot_success(rows, plots / "success.png")
+    plot_intervention_ratio(rows, plots / "intervention_ratio.png")
+    plot_intervention_frequency_length(rows, plots / "intervention_frequency_length.png")
+    if cfg.rounds >= 1:
+        for r in sorted({1, cfg.rounds}):
+            labels = read_labels(source.round_dataset(r))
+            save_timeline_figure(
+                labels, plots / f"timelines_round_{r:03d}.png", title=f"round {r}: interventions per episode"
+            )
+    if cfg.rerun:
+        write_recording(cfg, layout, source)
+
+
+def write_recording(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> Path:
+    """A rerun recording of every round's timelines, workload series and rollouts."""
+    from lerobot_sirius.commands.viz import VizConfig, visualize
+
+    merged = layout.root / "all_rounds"
+    shutil.rmtree(merged, ignore_errors=True)
+    merge_rounds([source.round_dataset(r) for r in range(cfg.rounds + 1)], merged)
+    visualize(VizConfig(dataset=DatasetRef(root=merged), save=layout.recording))
+    shutil.rmtree(merged)
+    return layout.recording

@@ -1,0 +1,149 @@
+"""What a rounds run reports: the per-round table, ``results.json`` and the plots.
+
+Row ``r`` describes the state after round ``r``: the memory (demos plus the deployment rounds kept so
+far), the policy pi_(r+1) trained on it and its autonomous success, and the workload of round ``r``'s
+deployment (row 0 is the warm start, which has no deployment).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from lerobot_sirius.tables import format_table
+
+
+@dataclass
+class RoundResult:
+    round: int
+    policy: str
+    # Autonomous success of the policy trained after this round: rate, 95 % CI, trials.
+    success_rate: float
+    success_ci: tuple[float, float]
+    eval_episodes: int
+    # Workload of this round's deployment (None for round 0).
+    team_success_rate: float | None
+    intervention_ratio: float | None
+    intervention_frequency: float | None
+    mean_intervention_length: float | None
+    deployment_episodes: int
+    deployment_frames: int
+    # Memory the policy was trained on.
+    memory_episodes: int
+    memory_frames: int
+    class_shares: dict[str, float] = field(default_factory=dict)
+    train_time_s: float = 0.0
+    deploy_time_s: float = 0.0
+    deployed_policies: list[str] = field(default_factory=list)
+
+
+RESULT_FIELDS = tuple(RoundResult.__dataclass_fields__)
+
+
+def write_results(path: Path, rows: list[RoundResult], meta: dict) -> Path:
+    """``results.json``: the run's settings and one object per round."""
+    path.write_text(json.dumps({**meta, "rounds": [asdict(r) for r in rows]}, indent=2))
+    return path
+
+
+def load_results(path: Path) -> list[RoundResult]:
+    """The rows of an existing ``results.json`` (used when a run resumes)."""
+    if not path.is_file():
+        return []
+    rows = json.loads(path.read_text())["rounds"]
+    return [RoundResult(**{**r, "success_ci": tuple(r["success_ci"])}) for r in rows]
+
+
+def results_table(rows: list[RoundResult]) -> str:
+    """The per-round table printed at the end of a run."""
+    headers = [
+        "round",
+        "policy",
+        "success",
+        "95% CI",
+        "team success",
+        "intv ratio",
+        "intv freq",
+        "intv len",
+        "memory eps",
+        "memory frames",
+        "train s",
+    ]
+    body = [
+        [
+            r.round,
+            r.policy,
+            r.success_rate,
+            f"{r.success_ci[0]:.2f}-{r.success_ci[1]:.2f}",
+            r.team_success_rate,
+            r.intervention_ratio,
+            r.intervention_frequency,
+            r.mean_intervention_length,
+            r.memory_episodes,
+            r.memory_frames,
+            f"{r.train_time_s:.1f}",
+        ]
+        for r in rows
+    ]
+    return format_table(headers, body)
+
+
+def _series(rows: list[RoundResult], name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Rounds and values of one metric, skipping rounds where it is undefined."""
+    pairs = [(r.round, getattr(r, name)) for r in rows if getattr(r, name) is not None]
+    return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs], dtype=float)
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def plot_success(rows: list[RoundResult], path: Path) -> Path:
+    """Autonomous success (with 95 % CI) of the policy after each round, and team success per round."""
+    fig = Figure(figsize=(5, 3.4))
+    ax = fig.add_subplot()
+    x = np.array([r.round for r in rows])
+    y = np.array([r.success_rate for r in rows])
+    err = np.array([[r.success_rate - r.success_ci[0], r.success_ci[1] - r.success_rate] for r in rows]).T
+    ax.errorbar(x, y, yerr=err, marker="o", capsize=4, label="autonomous (policy after round)")
+    tx, ty = _series(rows, "team_success_rate")
+    if tx.size:
+        ax.plot(tx, ty, marker="s", linestyle="--", label="team (robot + operator)")
+    ax.set(xlabel="round", ylabel="success rate", ylim=(-0.02, 1.02), xticks=x)
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_intervention_ratio(rows: list[RoundResult], path: Path) -> Path:
+    """Share of deployment frames under human control, per round."""
+    fig = Figure(figsize=(5, 3.4))
+    ax = fig.add_subplot()
+    x, y = _series(rows, "intervention_ratio")
+    ax.bar(x, y, color="#d95f02")
+    ax.set(xlabel="round", ylabel="intervention ratio (INTV / frames)", xticks=x if x.size else [])
+    ax.grid(alpha=0.3, axis="y")
+    return _save(fig, path)
+
+
+def plot_intervention_frequency_length(rows: list[RoundResult], path: Path) -> Path:
+    """Intervention segments per episode and frames per segment, per round."""
+    fig = Figure(figsize=(8, 3.4))
+    for i, (name, label) in enumerate(
+        [
+            ("intervention_frequency", "interventions per episode"),
+            ("mean_intervention_length", "frames per intervention"),
+        ]
+    ):
+        ax = fig.add_subplot(1, 2, i + 1)
+        x, y = _series(rows, name)
+        ax.bar(x, y, color="#7570b3")
+        ax.set(xlabel="round", ylabel=label, xticks=x if x.size else [])
+        ax.grid(alpha=0.3, axis="y")
+    return _save(fig, path)

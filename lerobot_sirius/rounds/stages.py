@@ -1,0 +1,243 @@
+"""The stages of a rounds run, each resumable and marked finished only when its outputs are complete.
+
+Stages are top-level functions of picklable arguments so that the parallel mode can run them in
+spawned worker processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import shutil
+import time
+from pathlib import Path
+
+from lerobot.configs.policies import PreTrainedConfig
+
+from lerobot_sirius.commands.eval import evaluate
+from lerobot_sirius.dataset import load_info, read_episodes, read_labels
+from lerobot_sirius.memory import MemoryConfig, plan_memory
+from lerobot_sirius.memory_dataset import materialize, merge_rounds
+from lerobot_sirius.recording.config import PolicyRef, RecordConfig, RecordDatasetConfig, StopConfig
+from lerobot_sirius.recording.loop import record
+from lerobot_sirius.rounds.config import RoundsConfig
+from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
+from lerobot_sirius.weighting import compute_weights
+
+ROUND_SEED_STRIDE = 10_000
+
+
+def record_stage(r: int) -> str:
+    return f"record_round_{r:03d}"
+
+
+def memory_stage(r: int) -> str:
+    return f"memory_round_{r:03d}"
+
+
+def train_stage(k: int) -> str:
+    return f"train_policy_{k:03d}"
+
+
+def eval_stage(k: int) -> str:
+    return f"eval_policy_{k:03d}"
+
+
+def recorded_episodes(root: Path) -> int:
+    """Episodes already saved in a (possibly unfinished) round dataset."""
+    return int(load_info(root)["total_episodes"]) if (root / "meta" / "info.json").is_file() else 0
+
+
+def record_config(
+    cfg: RoundsConfig, root: Path, r: int, episodes: int, policy: Path | None, stop_intv: int | None
+) -> RecordConfig:
+    """A ``lerobot-sirius record`` session appending to round ``r``'s dataset."""
+    teleop = dataclasses.replace(cfg.teleop)
+    if hasattr(teleop, "task"):
+        teleop.task = cfg.env.task
+    return RecordConfig(
+        env=cfg.env,
+        teleop=teleop,
+        policy=PolicyRef(path=policy, device=cfg.policy.device or "cpu"),
+        dataset=RecordDatasetConfig(
+            repo_id=f"local/{cfg.output_dir.name}_round_{r:03d}",
+            root=root,
+            num_episodes=episodes,
+            round=r,
+            fps=cfg.env.fps,
+            video=bool(cfg.env.cameras),
+        ),
+        stop=StopConfig(intv_frames=stop_intv),
+        resume=root.exists(),
+        seed=cfg.seed + ROUND_SEED_STRIDE * r,
+        realtime=False,
+    )
+
+
+def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
+    """Round 0: record the warm-start demonstrations (or copy the given demo dataset)."""
+    stage, root = record_stage(0), layout.round_dataset(0)
+    if layout.done(stage):
+        return
+    start = time.perf_counter()
+    if cfg.warm_start.dataset is not None:
+        shutil.rmtree(root, ignore_errors=True)
+        shutil.copytree(cfg.warm_start.dataset, root)
+    else:
+        missing = cfg.warm_start.num_demos - recorded_episodes(root)
+        if missing > 0:
+            record(record_config(cfg, root, 0, missing, None, None))
+    episodes = read_episodes(root)
+    layout.finish(
+        stage,
+        {
+            "episodes": len(episodes),
+            "frames": int(episodes.length.sum()),
+            "time_s": time.perf_counter() - start,
+        },
+    )
+
+
+def deployment_target(cfg: RoundsConfig, layout: RunLayout) -> int | None:
+    """INTV frames that end a round under the paper's protocol (a share of the demo frames)."""
+    if cfg.deployment.intv_fraction is None:
+        return None
+    return max(1, math.ceil(cfg.deployment.intv_fraction * layout.info(record_stage(0))["frames"]))
+
+
+def round_finished(cfg: RoundsConfig, root: Path, r: int, target: int | None) -> bool:
+    """Whether round ``r`` has reached its INTV target, its episode count, or the episode cap."""
+    n = recorded_episodes(root)
+    if n >= (cfg.deployment.num_episodes or cfg.deployment.max_episodes):
+        return True
+    return target is not None and n > 0 and int(read_episodes(root).intv_frames.sum()) >= target
+
+
+def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, newest_up_to: int) -> None:
+    """Deploy the newest finished policy (index <= ``newest_up_to``) with the operator into round ``r``."""
+    stage, root = record_stage(r), layout.round_dataset(r)
+    if layout.done(stage):
+        return
+    target = deployment_target(cfg, layout)
+    cap = cfg.deployment.num_episodes or cfg.deployment.max_episodes
+    used: list[str] = []
+    start = time.perf_counter()
+    while not round_finished(cfg, root, r, target):
+        k = layout.newest_policy(newest_up_to)
+        chunk = cfg.deployment.policy_check_episodes if cfg.parallel else cap
+        chunk = min(chunk, cap - recorded_episodes(root))
+        before = recorded_episodes(root)
+        record(record_config(cfg, root, r, chunk, layout.policy(k), target))
+        used += [f"policy_{k:03d}"] * (recorded_episodes(root) - before)
+    episodes = read_episodes(root)
+    layout.finish(
+        stage,
+        {
+            "episodes": len(episodes),
+            "frames": int(episodes.length.sum()),
+            "intv_frames": int(episodes.intv_frames.sum()),
+            "target_intv_frames": target,
+            "deployed_policies": used,
+            "time_s": time.perf_counter() - start,
+        },
+    )
+
+
+def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: RunLayout) -> None:
+    """Memory after round ``r``: memory ``r-1`` plus round ``r``, evicted to capacity, as one dataset."""
+    stage, out = memory_stage(r), layout.memory(r)
+    if layout.done(stage):
+        return
+    sources = (
+        [rounds_root.round_dataset(r)] if r == 0 else [layout.memory(r - 1), rounds_root.round_dataset(r)]
+    )
+    merged = out.with_name(out.name + ".merged")
+    shutil.rmtree(out, ignore_errors=True)
+    shutil.rmtree(merged, ignore_errors=True)
+    merge_rounds(sources, merged)
+    memory_cfg: MemoryConfig = cfg.memory
+    plan = plan_memory(read_episodes(merged), memory_cfg)
+    materialize(merged, plan, out)
+    shutil.rmtree(merged)
+    labels = read_labels(out)
+    weights = compute_weights(labels.data_class, cfg.weighting)
+    layout.finish(
+        stage,
+        {
+            "episodes": len(plan.kept),
+            "frames": len(labels),
+            "evicted": len(plan.evicted),
+            "class_shares": {c: v["share"] for c, v in weights.as_dict().items()},
+        },
+    )
+
+
+def policy_config(cfg: RoundsConfig, layout: RunLayout, k: int) -> PreTrainedConfig:
+    """pi_k's config: fresh from the run's policy config, or pi_(k-1)'s weights to fine-tune."""
+    if k > 1 and cfg.train.init_from_previous:
+        previous = layout.policy(k - 1)
+        policy_cfg = PreTrainedConfig.from_pretrained(previous)
+        policy_cfg.pretrained_path = previous
+        return policy_cfg
+    return dataclasses.replace(cfg.policy)
+
+
+def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
+    """Train pi_k on the memory after round k-1, continuing from a checkpoint if one exists."""
+    stage, run = train_stage(k), layout.policy_run(k)
+    if layout.done(stage):
+        return
+    resume = (run / "checkpoints" / "last").is_dir()
+    if run.exists() and not resume:
+        shutil.rmtree(run)
+    train_cfg = TrainConfig(
+        dataset=TrainDatasetConfig(
+            root=layout.memory(k - 1), repo_id=f"local/{cfg.output_dir.name}_memory_{k - 1:03d}"
+        ),
+        policy=None if resume else policy_config(cfg, layout, k),
+        weighting=cfg.weighting,
+        memory=MemoryConfig(),
+        output_dir=run,
+        steps=cfg.train.steps,
+        batch_size=cfg.train.batch_size,
+        num_workers=cfg.train.num_workers,
+        seed=cfg.train.seed + k,
+        resume=resume,
+        save_freq=cfg.train.save_freq,
+        log_freq=cfg.train.log_freq,
+    )
+    start = time.perf_counter()
+    train(train_cfg)
+    layout.finish(
+        stage, {"steps": cfg.train.steps, "train_time_s": time.perf_counter() - start, "resumed": resume}
+    )
+
+
+def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
+    """Autonomous success of pi_k: ``eval.n_episodes`` seeded trials of the policy alone."""
+    stage = eval_stage(k)
+    if layout.done(stage):
+        return
+    result = evaluate(
+        task=cfg.env.task,
+        policy_path=layout.policy(k),
+        n_episodes=cfg.eval.n_episodes,
+        n_workers=cfg.eval.n_workers,
+        seed=cfg.eval.seed,
+        horizon=cfg.env.episode_length,
+        cameras=tuple(cfg.env.cameras),
+        image_size=cfg.env.image_size,
+        progress=True,
+    )
+    path = layout.eval_result(k)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2))
+    layout.finish(stage, {"success_rate": result["success_rate"], "success_ci95": result["success_ci95"]})
+
+
+def train_and_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
+    """The learning worker: train pi_k, then evaluate it."""
+    ensure_policy(cfg, layout, k)
+    ensure_eval(cfg, layout, k)

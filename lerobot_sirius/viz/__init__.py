@@ -1,0 +1,1 @@
+"""Views of Sirius datasets: rerun recordings (timelines, workload, rollouts) and static figures."""

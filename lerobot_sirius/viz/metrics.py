@@ -1,0 +1,63 @@
+"""Workload metrics per round in rerun (design.md section 6, computed by ``lerobot_sirius.workload``).
+
+Each metric is logged under ``metrics/<name>`` as a scalar series on the ``round`` timeline (for
+plotting against rounds) and, when at least two rounds have it, as a static bar chart over the rounds,
+which stays visible whatever timeline the viewer is scrubbing (the rollout uses ``index``); rerun
+rejects a one-bar chart as not 1-D.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import rerun as rr
+
+from lerobot_sirius.episodes import EpisodeTable
+from lerobot_sirius.workload import workload_by_round
+
+METRICS_ENTITY = "metrics"
+ROUND_TIMELINE = "round"
+MIN_BAR_ROUNDS = 2
+WORKLOAD_METRICS: tuple[str, ...] = (
+    "intervention_ratio",
+    "intervention_frequency",
+    "mean_intervention_length",
+    "team_success_rate",
+)
+
+
+def metric_entity(name: str) -> str:
+    """Entity path of one workload metric."""
+    return f"{METRICS_ENTITY}/{name}"
+
+
+def workload_series(episodes: EpisodeTable) -> dict[str, dict[int, float]]:
+    """Per metric, its value in every round that has one (rounds without deployment episodes have none)."""
+    by_round = workload_by_round(episodes)
+    series: dict[str, dict[int, float]] = {}
+    for name in WORKLOAD_METRICS:
+        values = {
+            r: float(getattr(w, name)) for r, w in sorted(by_round.items()) if getattr(w, name) is not None
+        }
+        if values:
+            series[name] = values
+    return series
+
+
+def has_bar_chart(values: dict[int, float]) -> bool:
+    """Whether a metric's per-round values are also logged as a bar chart."""
+    return len(values) >= MIN_BAR_ROUNDS
+
+
+def log_workload(rec: rr.RecordingStream, series: dict[str, dict[int, float]]) -> None:
+    """Log each metric of :func:`workload_series` as a round-timeline series and a static bar chart."""
+    for name, values in series.items():
+        rounds = np.array(list(values), dtype=np.int64)
+        points = np.array(list(values.values()), dtype=np.float64)
+        rec.send_columns(
+            metric_entity(name),
+            indexes=[rr.TimeColumn(ROUND_TIMELINE, sequence=rounds)],
+            columns=rr.Scalars.columns(scalars=points),
+        )
+        rec.log(metric_entity(name), rr.SeriesLines(names=name), rr.SeriesPoints(), static=True)
+        if has_bar_chart(values):
+            rec.log(metric_entity(name), rr.BarChart(points, abscissa=rounds), static=True)
