@@ -1,6 +1,6 @@
 # Tiny end-to-end run used by the test suite: Lift, low-dim, a few episodes and training steps.
 output_dir: outputs/rounds/lift_tiny
-rounds: 1
+rounds: 2
 method: sirius
 parallel: false
 env:

@@ -1,0 +1,46 @@
+"""``lerobot-sirius train``: LeRobot's training loop with Sirius weighting and the episode memory.
+
+Flags follow LeRobot: ``--policy.type=bc_rnn`` trains from scratch, ``--policy.path=DIR`` fine-tunes
+a saved policy (further ``--policy.*`` flags override its config), and ``--resume=true
+--output_dir=DIR`` continues a run from its last checkpoint with the flags saved there (flags given
+again override them, e.g. a larger ``--steps``).
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import draccus
+from lerobot.configs import parser
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.utils.constants import PRETRAINED_MODEL_DIR
+from lerobot.utils.utils import init_logging
+
+from lerobot_sirius.training import SIRIUS_CONFIG_NAME, TrainConfig, last_checkpoint, train
+
+
+def parse_config(argv: list[str]) -> TrainConfig:
+    """Flags to a :class:`TrainConfig`, handling ``--policy.path`` and ``--resume`` as LeRobot does."""
+    policy_path = parser.get_path_arg("policy", argv)
+    overrides = parser.get_cli_overrides("policy", argv) if policy_path else []
+    args = parser.filter_path_args(["policy"], argv)
+    config_path = None
+    resume = parser.parse_arg("resume", args)
+    output_dir = parser.parse_arg("output_dir", args)
+    if resume is not None and resume.lower() in ("true", "1", "yes") and output_dir:
+        config_path = last_checkpoint(Path(output_dir)) / PRETRAINED_MODEL_DIR / SIRIUS_CONFIG_NAME
+    cfg = draccus.parse(config_class=TrainConfig, config_path=config_path, args=args)
+    if policy_path:
+        cfg.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=overrides)
+        cfg.policy.pretrained_path = Path(policy_path)
+    return cfg
+
+
+def main(argv: list[str]) -> int:
+    init_logging()
+    cfg = parse_config(argv)
+    pretrained = train(cfg)
+    logging.info("last checkpoint: %s", pretrained)
+    print(pretrained)
+    return 0

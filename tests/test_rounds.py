@@ -1,0 +1,116 @@
+"""`lerobot-sirius rounds` end to end on the tiny Lift config, and resuming after a kill."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from PIL import Image
+
+from lerobot_sirius.dataset import read_episodes, read_labels
+from lerobot_sirius.labels import DataClass
+from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
+from lerobot_sirius.rounds.report import RESULT_FIELDS
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lift_tiny.yaml"
+
+
+def rounds_command(out: Path, *flags: str) -> list[str]:
+    return [
+        sys.executable,
+        "-m",
+        "lerobot_sirius",
+        "rounds",
+        f"--config_path={CONFIG}",
+        f"--output_dir={out}",
+        *flags,
+    ]
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    out = tmp_path_factory.mktemp("rounds") / "run"
+    done = subprocess.run(rounds_command(out), capture_output=True, text=True, timeout=600)
+    return out, done
+
+
+def test_tiny_run_writes_every_output(finished_run):
+    out, done = finished_run
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "policy_003" in done.stdout and "team success" in done.stdout
+    demos = read_labels(out / "rounds" / "round_000")
+    assert set(demos.data_class.tolist()) == {DataClass.DEMO}
+    for r in (1, 2):
+        labels = read_labels(out / "rounds" / f"round_{r:03d}")
+        assert DataClass.DEMO not in labels.data_class
+        assert {DataClass.ROBOT, DataClass.INTV} <= set(labels.data_class.tolist())
+        assert set(labels.round.tolist()) == {r}
+        assert LeRobotDataset(f"local/r{r}", root=out / "rounds" / f"round_{r:03d}").num_episodes == 2
+    for r in (0, 1, 2):
+        memory = read_episodes(out / "memory" / f"round_{r:03d}")
+        assert len(memory) <= 4
+        assert memory.is_demo.sum() == 3  # demos are protected
+    results = json.loads((out / "results.json").read_text())
+    assert results["method"] == "sirius" and results["num_rounds"] == 2
+    assert [row["round"] for row in results["rounds"]] == [0, 1, 2]
+    for row in results["rounds"]:
+        assert set(RESULT_FIELDS) <= set(row)
+        assert 0.0 <= row["success_ci"][0] <= row["success_rate"] <= row["success_ci"][1] <= 1.0
+    assert results["rounds"][0]["intervention_ratio"] is None
+    assert results["rounds"][2]["intervention_ratio"] > 0
+    assert results["rounds"][2]["memory_episodes"] == 4
+    for name in (
+        "success",
+        "intervention_ratio",
+        "intervention_frequency_length",
+        "timelines_round_001",
+        "timelines_round_002",
+    ):
+        image = Image.open(out / "plots" / f"{name}.png")
+        assert image.width > 100 and image.height > 100
+    assert (out / "rounds.rrd").stat().st_size > 1000
+    for k in (1, 2, 3):
+        policy = BCRNNPolicy.from_pretrained(
+            out / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / "pretrained_model"
+        )
+        assert policy.config.type == "bc_rnn"
+
+
+def test_rerun_of_a_finished_run_redoes_nothing(finished_run):
+    out, _ = finished_run
+    stamps = {p: p.stat().st_mtime_ns for p in (out / "stages").iterdir()}
+    again = subprocess.run(rounds_command(out, "--rerun=false"), capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert {p: p.stat().st_mtime_ns for p in (out / "stages").iterdir()} == stamps
+
+
+def test_kill_after_first_round_then_resume(tmp_path):
+    out = tmp_path / "run"
+    marker = out / "stages" / "memory_round_001.json"
+    proc = subprocess.Popen(
+        rounds_command(out, "--parallel=true"),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    deadline = time.monotonic() + 400
+    while not marker.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert marker.exists(), "round 1 never finished"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    round1 = out / "rounds" / "round_001"
+    files = {p: p.stat().st_mtime_ns for p in round1.rglob("*") if p.is_file()}
+    resumed = subprocess.run(
+        rounds_command(out, "--parallel=true", "--rerun=false"), capture_output=True, text=True, timeout=600
+    )
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert {p: p.stat().st_mtime_ns for p in round1.rglob("*") if p.is_file()} == files
+    results = json.loads((out / "results.json").read_text())
+    assert [row["round"] for row in results["rounds"]] == [0, 1, 2]
+    assert (out / "stages" / "eval_policy_003.json").exists()
