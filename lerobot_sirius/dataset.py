@@ -73,15 +73,20 @@ def label_frame(frame: dict, data_class: DataClass | int, round_index: int) -> d
     return frame
 
 
-def save_episode(dataset: LeRobotDataset, preintv_frames: int = DEFAULT_PREINTV_FRAMES) -> None:
-    """Relabel PREINTV in the buffered episode (design.md section 2), then save it with LeRobot."""
+def save_episode(
+    dataset: LeRobotDataset, preintv_frames: int = DEFAULT_PREINTV_FRAMES, parallel_encoding: bool = True
+) -> None:
+    """Relabel PREINTV in the buffered episode (design.md section 2), then save it with LeRobot.
+
+    ``parallel_encoding`` is LeRobot's: encode each camera's video in its own worker process.
+    """
     buffer = dataset.episode_buffer
     if buffer is None or buffer["size"] == 0:
         raise SiriusDataError(f"{dataset.root}: no frames buffered, nothing to save")
     classes = np.array([int(np.asarray(c).reshape(-1)[0]) for c in buffer[CLASS_FEATURE]], dtype=np.int64)
     relabelled = relabel_preintv(classes, preintv_frames)
     buffer[CLASS_FEATURE] = [np.array([c], dtype=np.int64) for c in relabelled]
-    dataset.save_episode()
+    dataset.save_episode(parallel_encoding=parallel_encoding)
 
 
 def load_info(root: str | Path) -> dict:

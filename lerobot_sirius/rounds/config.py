@@ -115,8 +115,11 @@ class RoundsConfig:
     parallel: bool = True
     # Episode k of round r resets the world with seed + 10_000 * r + k.
     seed: int = 0
-    # Write a rerun recording of the final memory's intervention timelines.
+    # Write a rerun recording of every round's timelines, workload and rollouts.
     rerun: bool = True
+    # torch threads per process. Deployment, training and evaluation run side by side; on a small CPU
+    # more threads than free cores make every process spin (measured: 0.8 vs 17 steps/s on 2 cores).
+    torch_threads: int = 1
 
     def __post_init__(self) -> None:
         methods = [m.value for m in Method]

@@ -52,6 +52,7 @@ def run_rounds(cfg: RoundsConfig) -> list[RoundResult]:
     layout = RunLayout(Path(cfg.output_dir))
     source = RunLayout(Path(cfg.source_dir)) if cfg.source_dir is not None else layout
     start = time.perf_counter()
+    stages.limit_threads(cfg)
     if source is layout:
         stages.ensure_demos(cfg, layout)
     elif not source.done(stages.record_stage(0)):

@@ -13,6 +13,7 @@ import shutil
 import time
 from pathlib import Path
 
+import torch
 from lerobot.configs.policies import PreTrainedConfig
 
 from lerobot_sirius.commands.eval import evaluate
@@ -27,6 +28,11 @@ from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 from lerobot_sirius.weighting import compute_weights
 
 ROUND_SEED_STRIDE = 10_000
+
+
+def limit_threads(cfg: RoundsConfig) -> None:
+    """Apply ``cfg.torch_threads`` in this process (each stage may run in its own worker)."""
+    torch.set_num_threads(cfg.torch_threads)
 
 
 def record_stage(r: int) -> str:
@@ -120,6 +126,7 @@ def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, newest_up_to
     stage, root = record_stage(r), layout.round_dataset(r)
     if layout.done(stage):
         return
+    limit_threads(cfg)
     target = deployment_target(cfg, layout)
     cap = cfg.deployment.num_episodes or cfg.deployment.max_episodes
     used: list[str] = []
@@ -239,5 +246,6 @@ def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
 
 def train_and_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
     """The learning worker: train pi_k, then evaluate it."""
+    limit_threads(cfg)
     ensure_policy(cfg, layout, k)
     ensure_eval(cfg, layout, k)

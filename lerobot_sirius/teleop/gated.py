@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 from lerobot.teleoperators.teleoperator import Teleoperator
 
 
-class EpisodeEvent(str, Enum):
+class EpisodeEvent(StrEnum):
     """Operator requests the record loop acts on after the current step."""
 
     SUCCESS = "success"

@@ -1,0 +1,48 @@
+"""``lerobot-sirius record``: demonstrations (no policy) or gated deployment (``--policy.path``).
+
+Examples::
+
+    lerobot-sirius record --env.type=robosuite --env.task=Lift --teleop.type=simulated \\
+        --dataset.root=data/demos --dataset.num_episodes=10
+    lerobot-sirius record --env.type=robosuite --env.task=Lift --teleop.type=spacemouse \\
+        --policy.path=outputs/pi1 --dataset.root=data/round1 --dataset.round=1 --display_data=true
+    lerobot-sirius record --robot.type=so100_follower --robot.port=/dev/ttyACM0 --teleop.type=gamepad \\
+        --dataset.single_task="pick the cube" --dataset.root=data/real_demos
+
+Prints the session summary as JSON. Exit code 130 / 143 when stopped by SIGINT / SIGTERM (the saved
+episodes are kept).
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+
+import draccus
+
+from lerobot_sirius.recording import RecordConfig, record
+from lerobot_sirius.recording.loop import SIGNAL_EXIT_CODES
+from lerobot_sirius.teleop.config import register_teleoperators
+
+# Importing these registers their --env.type / --robot.type choices (LeRobot's arms, our simulation).
+REGISTERING_MODULES: tuple[str, ...] = (
+    "lerobot.robots.so_follower",
+    "lerobot.robots.koch_follower",
+    "lerobot.robots.omx_follower",
+    "lerobot_sirius.envs",
+    "lerobot_sirius.robots",
+)
+
+
+def parse_args(argv: list[str]) -> RecordConfig:
+    """The ``RecordConfig`` of command-line flags (also used by tests and the rounds command)."""
+    for module in REGISTERING_MODULES:
+        importlib.import_module(module)
+    register_teleoperators()
+    return draccus.parse(config_class=RecordConfig, args=argv)
+
+
+def main(argv: list[str]) -> int:
+    summary = record(parse_args(argv))
+    print(json.dumps(summary, indent=2))
+    return SIGNAL_EXIT_CODES.get(summary["stopped_by"], 0)

@@ -1,0 +1,110 @@
+"""Configuration of ``lerobot-sirius record`` (draccus dataclasses, LeRobot-style flag names)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lerobot.envs.configs import EnvConfig
+from lerobot.robots.config import RobotConfig
+from lerobot.utils.constants import HF_LEROBOT_HOME
+
+from lerobot_sirius.dataset import DEFAULT_PREINTV_FRAMES
+from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.teleop.config import GatedTeleopConfig
+
+
+@dataclass
+class RecordDatasetConfig:
+    """``--dataset.*``: where and how the round dataset is written."""
+
+    repo_id: str = "local/sirius_round"
+    # Defaults to LeRobot's cache folder for repo_id.
+    root: Path | None = None
+    num_episodes: int = 10
+    # Deployment round of every frame; 0 (demonstrations) without a policy, 1 by default with one.
+    round: int | None = None
+    fps: int = 20
+    video: bool = True
+    # Task description stored with every frame; defaults to the simulated task's description.
+    single_task: str | None = None
+    preintv_frames: int = DEFAULT_PREINTV_FRAMES
+    # Real robots only (simulated ones have a horizon and reset themselves).
+    episode_time_s: float = 60.0
+    reset_time_s: float = 10.0
+    image_writer_threads: int = 4
+
+    def resolve_root(self) -> Path:
+        return Path(self.root) if self.root is not None else HF_LEROBOT_HOME / self.repo_id
+
+
+@dataclass
+class PolicyRef:
+    """``--policy.path=DIR``: a policy saved with ``save_pretrained``; without it, demonstrations."""
+
+    path: Path | None = None
+    device: str = "cpu"
+
+
+@dataclass
+class StopConfig:
+    """``--stop.*``: stop after the episode in which the round's INTV frames reach ``intv_frames``."""
+
+    intv_frames: int | None = None
+
+
+@dataclass
+class EpisodeEndConfig:
+    """``--episode.*``: when a simulated episode ends by itself."""
+
+    # Consecutive steps the task must stay solved before the episode ends as a success.
+    success_hold_frames: int = 5
+
+
+@dataclass
+class DisplayConfig:
+    """``--display.*``: headless live view, written to a rerun ``.rrd`` file."""
+
+    save: Path | None = None
+
+
+@dataclass
+class RecordConfig:
+    """Demonstrations (no policy) or gated deployment (``--policy.path``) into one round dataset."""
+
+    env: EnvConfig | None = None
+    robot: RobotConfig | None = None
+    teleop: GatedTeleopConfig | None = None
+    policy: PolicyRef = field(default_factory=PolicyRef)
+    dataset: RecordDatasetConfig = field(default_factory=RecordDatasetConfig)
+    stop: StopConfig = field(default_factory=StopConfig)
+    episode: EpisodeEndConfig = field(default_factory=EpisodeEndConfig)
+    display: DisplayConfig = field(default_factory=DisplayConfig)
+    # Spawn a rerun viewer showing cameras, state, action, class and interventions live.
+    display_data: bool = False
+    # Append to the existing dataset at --dataset.root (without it, an existing dataset is refused).
+    resume: bool = False
+    # Episode k of the dataset resets the world with seed + k.
+    seed: int = 0
+    # Pace the loop at the dataset fps; default: yes, unless the operator is simulated.
+    realtime: bool | None = None
+
+    def __post_init__(self) -> None:
+        if (self.env is None) == (self.robot is None):
+            raise SiriusDataError("give exactly one of --env.type=... (simulation) or --robot.type=...")
+        if self.teleop is None:
+            raise SiriusDataError("give --teleop.type=spacemouse|keyboard|gamepad|simulated")
+        if self.dataset.round is None:
+            self.dataset.round = 0 if self.policy.path is None else 1
+        if self.policy.path is None and self.dataset.round != 0:
+            raise SiriusDataError(
+                f"--dataset.round={self.dataset.round}: demonstrations (no --policy.path) are round 0"
+            )
+        if self.policy.path is not None and self.dataset.round < 1:
+            raise SiriusDataError("--dataset.round must be >= 1 for a deployment (--policy.path given)")
+        if self.dataset.num_episodes < 1:
+            raise SiriusDataError(f"--dataset.num_episodes={self.dataset.num_episodes} must be at least 1")
+
+    @property
+    def deployment(self) -> bool:
+        return self.policy.path is not None

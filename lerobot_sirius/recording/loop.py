@@ -1,0 +1,377 @@
+"""The record loop: demonstrations, or gated deployment where the operator takes over from the policy.
+
+One loop drives every robot through LeRobot's ``Robot`` interface; simulation is a ``RobosuiteRobot``
+(built from ``--env.*`` the gym way, or from ``--robot.type=robosuite_sim``), so tests run the same
+code path as a real arm. Each step: observe, let the policy propose (it is stepped even while the
+operator drives, so its recurrent state follows the episode), ask the operator whether they take
+over, act, record the frame with its class (DEMO without a policy; INTV or ROBOT with one). PREINTV is
+derived when the episode is saved. ``record(cfg)`` is the Python entry point (the rounds command
+calls it); it returns a summary dict.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from lerobot.datasets.utils import build_dataset_frame, combine_feature_dicts, hw_to_dataset_features
+from lerobot.robots import make_robot_from_config
+from lerobot.robots.robot import Robot
+from lerobot.utils.constants import ACTION, OBS_STR
+from lerobot.utils.control_utils import init_keyboard_listener
+from tqdm import tqdm
+
+from lerobot_sirius.dataset import SUCCESS_FEATURE, read_labels
+from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
+from lerobot_sirius.labels import CLASS_LABELS, NUM_CLASSES, DataClass, SiriusDataError
+from lerobot_sirius.recording.config import RecordConfig
+from lerobot_sirius.recording.interrupts import InterruptGuard
+from lerobot_sirius.recording.live_view import LiveView
+from lerobot_sirius.recording.policy_runner import PolicyRunner
+from lerobot_sirius.recording.rate import RateKeeper
+from lerobot_sirius.recording.writer import RoundWriter
+from lerobot_sirius.robots.episodic import EpisodicRobot
+from lerobot_sirius.robots.robosuite_robot import RobosuiteRobot
+from lerobot_sirius.teleop.config import make_gated_teleoperator
+from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
+
+OUTCOME_FEATURES: dict[str, dict] = {
+    "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
+    "next.done": {"dtype": "bool", "shape": (1,), "names": None},
+    SUCCESS_FEATURE: {"dtype": "bool", "shape": (1,), "names": None},
+}
+SIMULATED_TELEOP = "simulated"
+# Episode end reasons that keep the episode; "rerecord" and "interrupt" discard it.
+SAVED_REASONS = ("success", "failure", "horizon", "operator_end", "stop")
+KEYBOARD_BINDINGS = {
+    "right arrow": "end the episode (saved)",
+    "left arrow": "re-record the episode (discarded)",
+    "esc": "save the episode and stop",
+}
+SIGNAL_EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def make_robot(cfg: RecordConfig) -> Robot:
+    """The robot: a robosuite-backed one for ``--env.type=robosuite``, else LeRobot's factory."""
+    if cfg.env is not None:
+        if not isinstance(cfg.env, RobosuiteEnvConfig):
+            raise SiriusDataError(f"--env.type={cfg.env.type}: record supports --env.type=robosuite")
+        if cfg.env.fps != cfg.dataset.fps:
+            raise SiriusDataError(f"--env.fps={cfg.env.fps} and --dataset.fps={cfg.dataset.fps} must agree")
+        return RobosuiteRobot.from_gym(cfg.env)
+    return make_robot_from_config(cfg.robot)
+
+
+def robot_features(robot: Robot, use_video: bool) -> dict[str, dict]:
+    """Dataset features of what the robot observes and does, plus reward, done and success."""
+    if isinstance(robot, EpisodicRobot):
+        features = {k: dict(ft) for k, ft in robot.dataset_features.items()}
+    else:
+        features = combine_feature_dicts(
+            hw_to_dataset_features(robot.observation_features, OBS_STR, use_video),
+            hw_to_dataset_features(robot.action_features, ACTION, use_video),
+        )
+    for ft in features.values():
+        if ft["dtype"] == "video" and not use_video:
+            ft["dtype"] = "image"
+    return {**features, **OUTCOME_FEATURES}
+
+
+def check_teleop_actions(teleop: GatedTeleoperator, action_names: list[str]) -> None:
+    """The operator must produce the robot's action vector; name the entries that differ."""
+    produced = list(teleop.action_features)
+    if produced != action_names:
+        raise SiriusDataError(
+            f"--teleop.type={teleop.name} produces action {produced}, the robot expects {action_names}"
+        )
+
+
+def make_teleop(cfg: RecordConfig, robot: Robot) -> GatedTeleoperator:
+    """Build and connect the operator; a simulated one is pointed at the robot's task and environment."""
+    teleop_cfg = cfg.teleop
+    task = getattr(robot.config, "task", None)
+    if task is not None and getattr(teleop_cfg, "task", task) != task:
+        logging.info("--teleop.task set to the robot's task %s", task)
+        teleop_cfg.task = task
+    teleop = make_gated_teleoperator(teleop_cfg)
+    if hasattr(teleop, "attach"):
+        if not isinstance(robot, EpisodicRobot):
+            raise SiriusDataError(
+                f"--teleop.type={teleop_cfg.type} needs a simulated robot (--env.type=robosuite or "
+                "--robot.type=robosuite_sim)"
+            )
+        teleop.attach(robot.env)
+    teleop.connect()
+    return teleop
+
+
+def choose_action(
+    command: OperatorCommand, proposal: np.ndarray | None, teleop: GatedTeleoperator, names: list[str]
+) -> tuple[np.ndarray, DataClass]:
+    """The executed action and the frame's class."""
+    if proposal is None:
+        if command.active and command.action is not None:
+            return np.asarray(command.action, dtype=np.float32), DataClass.DEMO
+        held = teleop.get_action()
+        return np.array([held[n] for n in names], dtype=np.float32), DataClass.DEMO
+    if command.active:
+        if command.action is None:
+            raise SiriusDataError(f"--teleop.type={teleop.name}: took control without giving an action")
+        return np.asarray(command.action, dtype=np.float32), DataClass.INTV
+    return proposal, DataClass.ROBOT
+
+
+@dataclass
+class EpisodeOutcome:
+    reason: str
+    frames: int
+    intv_frames: int
+    success: bool
+
+
+@dataclass
+class Session:
+    """What one recording session holds while it runs."""
+
+    cfg: RecordConfig
+    robot: Robot
+    teleop: GatedTeleoperator
+    policy: PolicyRunner | None
+    writer: RoundWriter
+    features: dict[str, dict]
+    task: str
+    rate: RateKeeper
+    view: LiveView
+    interrupts: InterruptGuard
+    keys: dict[str, bool] = field(default_factory=dict)
+    step: int = 0
+
+    @property
+    def episodic(self) -> bool:
+        return isinstance(self.robot, EpisodicRobot)
+
+    @property
+    def action_names(self) -> list[str]:
+        return list(self.features[ACTION]["names"])
+
+    def horizon(self) -> int:
+        if self.episodic:
+            return int(self.robot.horizon)
+        return round(self.cfg.dataset.episode_time_s * self.cfg.dataset.fps)
+
+    def key_events(self) -> set[str]:
+        """Consume LeRobot keyboard-listener flags (arrows, esc)."""
+        fired = {k for k, v in self.keys.items() if v}
+        for k in fired:
+            self.keys[k] = False
+        return fired
+
+
+def end_reason(s: Session, events: set[EpisodeEvent], keys: set[str], streak: int, last: bool) -> str | None:
+    """Why the episode ends after this step (None: it goes on); interrupts and the operator come first."""
+    if s.interrupts.requested:
+        return "interrupt"
+    if EpisodeEvent.STOP in events or "stop_recording" in keys:
+        return "stop"
+    if EpisodeEvent.RERECORD in events or "rerecord_episode" in keys:
+        return "rerecord"
+    if EpisodeEvent.FAILURE in events:
+        return "failure"
+    if EpisodeEvent.SUCCESS in events or streak >= s.cfg.episode.success_hold_frames:
+        return "success"
+    if "exit_early" in keys:
+        return "operator_end"
+    return "horizon" if last else None
+
+
+def run_episode(s: Session, episode: int) -> EpisodeOutcome:
+    """Run one episode into the dataset's buffer (saving is the caller's decision)."""
+    seed = s.cfg.seed + episode
+    if s.episodic:
+        s.robot.reset_episode(seed)
+    s.teleop.reset_episode(seed)
+    if s.policy is not None:
+        s.policy.reset()
+    horizon, streak, intv, any_success = s.horizon(), 0, 0, False
+    for t in range(horizon):
+        s.rate.start_step()
+        with s.rate.phase("robot"):
+            observation = s.robot.get_observation()
+        with s.rate.phase("record"):
+            obs_frame = build_dataset_frame(s.features, observation, OBS_STR)
+        proposal = None
+        if s.policy is not None:
+            with s.rate.phase("policy"):
+                proposal = s.policy.propose(obs_frame, s.task, s.robot.robot_type)
+        with s.rate.phase("operator"):
+            command = s.teleop.gate(obs_frame, proposal)
+            action, data_class = choose_action(command, proposal, s.teleop, s.action_names)
+        with s.rate.phase("robot"):
+            s.robot.send_action(dict(zip(s.action_names, action.tolist(), strict=True)))
+        reward, success = (s.robot.last_reward, s.robot.last_success) if s.episodic else (0.0, False)
+        streak = streak + 1 if success else 0
+        any_success |= success
+        intv += data_class == DataClass.INTV
+        with s.rate.phase("operator"):
+            reason = end_reason(s, s.teleop.episode_events(), s.key_events(), streak, t == horizon - 1)
+        with s.rate.phase("record"):
+            frame = {
+                **obs_frame,
+                ACTION: action,
+                "next.reward": np.array([reward], dtype=np.float32),
+                "next.done": np.array([reason is not None]),
+                SUCCESS_FEATURE: np.array([success]),
+                "task": s.task,
+            }
+            s.writer.add(frame, data_class)
+            s.view.log_step(s.step, episode, obs_frame, action, data_class, intv)
+        s.step += 1
+        s.rate.end_step()
+        if reason is not None:
+            solved = reason == "success" or (any_success and reason != "failure")
+            return EpisodeOutcome(reason, t + 1, intv, success=solved)
+    raise SiriusDataError(f"episode horizon must be at least 1 step, got {horizon}")
+
+
+def wait_for_reset(s: Session) -> None:
+    """Real robots: give the operator ``--dataset.reset_time_s`` to reset the scene (right arrow skips)."""
+    if s.episodic:
+        return
+    print(f"Reset the scene: {s.cfg.dataset.reset_time_s:g} s (right arrow to skip)")
+    deadline = time.monotonic() + s.cfg.dataset.reset_time_s
+    while time.monotonic() < deadline and not s.interrupts.requested:
+        if "exit_early" in s.key_events():
+            return
+        time.sleep(1.0 / s.cfg.dataset.fps)
+
+
+def round_intv_frames(root: Path, round_index: int) -> int:
+    """INTV frames already in the dataset for this round (non-zero when resuming)."""
+    try:
+        labels = read_labels(root)
+    except SiriusDataError:
+        return 0
+    return int(np.count_nonzero((labels.round == round_index) & (labels.data_class == DataClass.INTV)))
+
+
+def episode_task(cfg: RecordConfig, robot: Robot) -> str:
+    """``--dataset.single_task``, else the simulated task's description."""
+    if cfg.dataset.single_task:
+        return cfg.dataset.single_task
+    if isinstance(robot, EpisodicRobot):
+        return getattr(robot.env.unwrapped, "task_description", "")
+    raise SiriusDataError("give --dataset.single_task='...' (what the robot is asked to do)")
+
+
+def print_bindings(teleop: GatedTeleoperator, keyboard: bool) -> None:
+    bindings = {**teleop.bindings(), **(KEYBOARD_BINDINGS if keyboard else {})}
+    bindings["Ctrl-C / SIGTERM"] = "stop now (the episode in progress is discarded)"
+    width = max(map(len, bindings))
+    print("Controls:\n" + "\n".join(f"  {k:<{width}}  {v}" for k, v in bindings.items()))
+
+
+def summarize(s: Session, saved: list[int], stopped_by: str, discarded: int, successes: int) -> dict:
+    counts = np.zeros(NUM_CLASSES, dtype=np.int64)
+    if saved:
+        labels = read_labels(s.writer.root).in_episodes(saved)
+        counts = np.bincount(labels.data_class, minlength=NUM_CLASSES)
+    return {
+        "root": str(s.writer.root),
+        "mode": "deployment" if s.policy is not None else "demonstration",
+        "round": s.writer.round_index,
+        "episodes_saved": len(saved),
+        "episode_indices": saved,
+        "frames": int(counts.sum()),
+        "class_counts": dict(zip(CLASS_LABELS, counts.tolist(), strict=True)),
+        "successes": successes,
+        "discarded": discarded,
+        "stopped_by": stopped_by,
+        **s.rate.summary(),
+    }
+
+
+def record_episodes(s: Session) -> dict:
+    """Record until ``num_episodes`` are saved, the stop rule fires, or the operator or a signal stops."""
+    cfg = s.cfg
+    saved: list[int] = []
+    discarded = successes = 0
+    save_s = 0.0
+    intv_total = round_intv_frames(s.writer.root, s.writer.round_index)
+    stopped_by = "num_episodes"
+    progress = tqdm(total=cfg.dataset.num_episodes, desc=f"round {s.writer.round_index}", unit="episode")
+    while len(saved) < cfg.dataset.num_episodes:
+        outcome = run_episode(s, s.writer.num_episodes)
+        if outcome.reason not in SAVED_REASONS:
+            s.writer.discard()
+            discarded += 1
+            if outcome.reason == "interrupt":
+                stopped_by = s.interrupts.signal_name or "interrupt"
+                break
+            wait_for_reset(s)
+            continue
+        if outcome.reason in ("success", "failure"):
+            s.writer.mark_outcome(outcome.reason == "success")
+        save_start = time.perf_counter()
+        saved.append(s.writer.save())
+        save_s += time.perf_counter() - save_start
+        successes += outcome.success
+        intv_total += outcome.intv_frames
+        progress.update(1)
+        progress.set_postfix(intv_frames=intv_total, success=successes, hz=f"{s.rate.achieved_hz():.1f}")
+        if s.interrupts.requested:
+            stopped_by = s.interrupts.signal_name
+            break
+        if outcome.reason == "stop":
+            stopped_by = "operator"
+            break
+        if cfg.stop.intv_frames is not None and intv_total >= cfg.stop.intv_frames:
+            stopped_by = "stop.intv_frames"
+            break
+        if len(saved) < cfg.dataset.num_episodes:
+            wait_for_reset(s)
+    progress.close()
+    summary = summarize(s, saved, stopped_by, discarded, successes)
+    summary["round_intv_frames"] = intv_total
+    summary["save_ms_per_episode"] = 1e3 * save_s / max(len(saved), 1)
+    return summary
+
+
+def record(cfg: RecordConfig) -> dict:
+    """Record one session as configured; returns the summary (see ``summarize``)."""
+    policy = PolicyRunner(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
+    robot = make_robot(cfg)
+    features = robot_features(robot, cfg.dataset.video)
+    if policy is not None:
+        policy.check_features(features)
+    RoundWriter.check_target(cfg.dataset, features, cfg.resume)
+    teleop = None
+    listener = None
+    writer = None
+    view = LiveView(cfg.display_data, cfg.display.save)
+    try:
+        robot.connect()
+        teleop = make_teleop(cfg, robot)
+        check_teleop_actions(teleop, list(features[ACTION]["names"]))
+        writer = RoundWriter.open(cfg.dataset, features, robot.name, cfg.resume)
+        realtime = cfg.realtime if cfg.realtime is not None else cfg.teleop.type != SIMULATED_TELEOP
+        listener, keys = init_keyboard_listener()
+        print_bindings(teleop, keyboard=listener is not None)
+        with InterruptGuard() as interrupts:
+            session = Session(
+                cfg, robot, teleop, policy, writer, features, episode_task(cfg, robot),
+                RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys,
+            )  # fmt: skip
+            return record_episodes(session)
+    finally:
+        if writer is not None:
+            writer.close()
+        if listener is not None:
+            listener.stop()
+        if teleop is not None and teleop.is_connected:
+            teleop.disconnect()
+        if robot.is_connected:
+            robot.disconnect()
+        view.close()

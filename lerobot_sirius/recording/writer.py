@@ -1,0 +1,235 @@
+"""The round dataset of a recording session, written so that a crash loses at most one episode.
+
+LeRobot keeps a dataset's parquet writers open across episodes (closing them writes the footers) and
+buffers episode metadata until ``finalize()``; a process killed before that leaves files that cannot
+be read. ``RoundWriter`` therefore seals the dataset after every saved episode: it finalizes, then
+continues the next episode the way LeRobot resumes an existing dataset, into new data, metadata and
+video files. An episode counts as saved once its metadata file is complete. ``repair`` cleans up after
+a hard kill (run by ``--resume``): it drops files of an episode whose save did not finish, leftover
+temporary images and video encodes, and brings ``info.json`` back in line with the saved episodes.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.datasets.utils import DEFAULT_FEATURES, write_info
+from lerobot.utils.utils import SuppressProgressBars
+
+from lerobot_sirius.dataset import (
+    SUCCESS_FEATURE,
+    create_round_dataset,
+    label_frame,
+    load_info,
+    save_episode,
+    sirius_features,
+)
+from lerobot_sirius.labels import DataClass, SiriusDataError
+from lerobot_sirius.recording.config import RecordDatasetConfig
+
+EPISODE_META_GLOB = "meta/episodes/*/*.parquet"
+
+
+class RoundWriter:
+    """Adds labelled frames to one round dataset and saves each episode durably."""
+
+    def __init__(self, dataset: LeRobotDataset, round_index: int, preintv_frames: int, created: bool):
+        self.dataset = dataset
+        self.round_index = round_index
+        self.preintv_frames = preintv_frames
+        self.created = created
+
+    @classmethod
+    def open(
+        cls, cfg: RecordDatasetConfig, features: dict[str, dict], robot_type: str, resume: bool
+    ) -> RoundWriter:
+        """Create the dataset, or with ``resume`` repair and reopen an existing one with the same features."""
+        root = cfg.resolve_root()
+        has_cameras = any(ft["dtype"] in ("video", "image") for ft in features.values())
+        if not resume:
+            dataset = create_round_dataset(
+                cfg.repo_id, root, cfg.fps, features, robot_type=robot_type, use_videos=cfg.video,
+                image_writer_threads=cfg.image_writer_threads if has_cameras else 0,
+            )  # fmt: skip
+            return cls(dataset, cfg.round, cfg.preintv_frames, created=True)
+        cls.check_target(cfg, features, resume)
+        for fixed in repair(root):
+            logging.warning("%s: %s", root, fixed)
+        dataset = LeRobotDataset(cfg.repo_id, root=root)
+        if has_cameras:
+            dataset.start_image_writer(num_threads=cfg.image_writer_threads)
+        return cls(dataset, cfg.round, cfg.preintv_frames, created=False)
+
+    @staticmethod
+    def check_target(cfg: RecordDatasetConfig, features: dict[str, dict], resume: bool) -> None:
+        """Before anything connects: refuse to overwrite, need a dataset to resume, match its features."""
+        root = cfg.resolve_root()
+        if not resume and root.exists():
+            raise SiriusDataError(f"{root}: a dataset already exists there; pass --resume to append to it")
+        if resume:
+            info = load_info(root)
+            if info["fps"] != cfg.fps:
+                raise SiriusDataError(f"{root}: dataset has {info['fps']} fps but --dataset.fps={cfg.fps}")
+            check_same_features(info["features"], sirius_features(features), root)
+
+    @property
+    def root(self) -> Path:
+        return self.dataset.root
+
+    @property
+    def num_episodes(self) -> int:
+        return self.dataset.meta.total_episodes
+
+    @property
+    def buffered_frames(self) -> int:
+        buffer = self.dataset.episode_buffer
+        return 0 if buffer is None else int(buffer["size"])
+
+    def add(self, frame: dict, data_class: DataClass) -> None:
+        self.dataset.add_frame(label_frame(frame, data_class, self.round_index))
+
+    def mark_outcome(self, success: bool) -> None:
+        """Operator's verdict: success sets the last frame's ``next.success``, failure clears them all."""
+        column = self.dataset.episode_buffer[SUCCESS_FEATURE]
+        if success:
+            column[-1] = np.array([True])
+        else:
+            column[:] = [np.array([False])] * len(column)
+
+    def discard(self) -> None:
+        """Drop the episode in progress (re-record, interrupt)."""
+        if self.buffered_frames:
+            self.dataset.clear_episode_buffer()
+
+    def save(self) -> int:
+        """Relabel PREINTV, save the buffered episode, and seal the dataset; returns the episode index.
+
+        Videos are encoded in this process: LeRobot's encoder worker processes would share the
+        terminal's Ctrl-C and die in the middle of the save.
+        """
+        index = self.num_episodes
+        with SuppressProgressBars():
+            save_episode(self.dataset, self.preintv_frames, parallel_encoding=False)
+        self._seal()
+        return index
+
+    def _seal(self) -> None:
+        dataset = self.dataset
+        dataset.finalize()
+        dataset.latest_episode = None
+        dataset.meta.latest_episode = None
+        # LeRobot's resume path reads only the last episode's row (its file indices, its end index);
+        # reloading all episode metadata with load_episodes after each episode costs O(episodes).
+        dataset.meta.episodes = [last_episode_row(dataset.root)]
+
+    def close(self) -> None:
+        """Drop the episode in progress, close the files, and clean up after a save that failed.
+
+        A dataset this session created and never saved an episode into is removed again, so that the
+        next run can start afresh (an episode-less dataset could not be resumed).
+        """
+        self.discard()
+        self.dataset.finalize()
+        self.dataset.stop_image_writer()
+        if self.created and self.num_episodes == 0:
+            shutil.rmtree(self.root)
+            return
+        for fixed in repair(self.root):
+            logging.warning("%s: %s", self.root, fixed)
+
+
+def last_episode_row(root: Path) -> dict:
+    """The metadata row of the last saved episode (each episode has its own metadata file)."""
+    table = pq.read_table(sorted(root.glob(EPISODE_META_GLOB))[-1])
+    return table.slice(table.num_rows - 1).to_pylist()[0]
+
+
+def comparable(features: dict[str, dict]) -> dict[str, tuple[str, tuple[int, ...]]]:
+    """Feature name -> (dtype, shape), leaving out LeRobot's bookkeeping columns."""
+    kept = {name: ft for name, ft in features.items() if name not in DEFAULT_FEATURES}
+    return {name: (ft["dtype"], tuple(ft["shape"])) for name, ft in kept.items()}
+
+
+def check_same_features(existing: dict[str, dict], wanted: dict[str, dict], root: Path) -> None:
+    """Raise a one-line error naming every feature that differs between a dataset and this session."""
+    have, want = comparable(existing), comparable(wanted)
+    problems = [f"'{k}' missing from the dataset" for k in sorted(set(want) - set(have))]
+    problems += [f"'{k}' not produced by this robot" for k in sorted(set(have) - set(want))]
+    problems += [
+        f"'{k}' is {have[k][0]} {have[k][1]} in the dataset but {want[k][0]} {want[k][1]} here"
+        for k in sorted(set(have) & set(want))
+        if have[k] != want[k]
+    ]
+    if problems:
+        raise SiriusDataError(f"{root}: features do not match: " + "; ".join(problems))
+
+
+def _readable_episode_tables(root: Path) -> tuple[list[pa.Table], list[Path]]:
+    tables, broken = [], []
+    for path in sorted(root.glob(EPISODE_META_GLOB)):
+        try:
+            tables.append(pq.read_table(path))
+        except (OSError, pa.ArrowInvalid):
+            broken.append(path)
+    return tables, broken
+
+
+def _referenced_files(episodes: pa.Table, info: dict) -> set[Path]:
+    cols = episodes.to_pydict()
+    files = {
+        Path(info["data_path"].format(chunk_index=c, file_index=f))
+        for c, f in zip(cols["data/chunk_index"], cols["data/file_index"], strict=True)
+    }
+    for key, ft in info["features"].items():
+        if ft["dtype"] == "video":
+            chunks, indices = cols[f"videos/{key}/chunk_index"], cols[f"videos/{key}/file_index"]
+            files |= {
+                Path(info["video_path"].format(video_key=key, chunk_index=c, file_index=f))
+                for c, f in zip(chunks, indices, strict=True)
+            }
+    return files
+
+
+def repair(root: str | Path) -> list[str]:
+    """Bring a dataset left by a killed recording back to its saved episodes; returns what was fixed."""
+    root = Path(root)
+    info = load_info(root)
+    fixed: list[str] = []
+    images = root / "images"
+    if images.exists():
+        shutil.rmtree(images)
+        fixed.append("removed temporary images of an unfinished episode")
+    for temp in sorted(root.glob(f"{tempfile.gettempprefix()}*")):
+        if temp.is_dir():
+            shutil.rmtree(temp)
+            fixed.append(f"removed {temp.name}, a video being encoded when the save stopped")
+    tables, broken = _readable_episode_tables(root)
+    for path in broken:
+        path.unlink()
+        fixed.append(f"removed unreadable episode metadata {path.relative_to(root)}")
+    episodes = pa.concat_tables(tables) if tables else None
+    keep = _referenced_files(episodes, info) if episodes is not None else set()
+    for pattern in ("data/*/*.parquet", "videos/*/*/*.mp4"):
+        for path in sorted(root.glob(pattern)):
+            if path.relative_to(root) not in keep:
+                path.unlink()
+                fixed.append(f"removed {path.relative_to(root)} of an episode whose save did not finish")
+    total_episodes = 0 if episodes is None else episodes.num_rows
+    total_frames = 0 if episodes is None else int(pc.sum(episodes.column("length")).as_py() or 0)
+    if (info["total_episodes"], info["total_frames"]) != (total_episodes, total_frames):
+        fixed.append(
+            f"info.json said {info['total_episodes']} episodes / {info['total_frames']} frames, "
+            f"the saved episodes have {total_episodes} / {total_frames}"
+        )
+        info.update(total_episodes=total_episodes, total_frames=total_frames)
+        info["splits"] = {"train": f"0:{total_episodes}"}
+        write_info(info, root)
+    return fixed

@@ -1,0 +1,319 @@
+"""``lerobot-sirius record`` in simulation: demonstrations, gated deployment, resume, refusal, signals.
+
+Everything runs on robosuite Lift with low-dim observations and short horizons, with the simulated
+operator; the kill tests run the real command in subprocesses and send real signals.
+"""
+
+import contextlib
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import rerun.dataframe as rdf
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from lerobot.policies.factory import make_pre_post_processors
+
+from lerobot_sirius.dataset import read_labels
+from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
+from lerobot_sirius.envs.robosuite_env import ENV_STATE_DIMS, STATE_NAMES
+from lerobot_sirius.labels import DataClass, SiriusDataError
+from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
+from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
+from lerobot_sirius.recording import RecordConfig, record
+from lerobot_sirius.recording.config import DisplayConfig, PolicyRef, RecordDatasetConfig, StopConfig
+from lerobot_sirius.recording.live_view import CLASS_ENTITY, INTV_COUNT_ENTITY
+from lerobot_sirius.recording.writer import repair
+from lerobot_sirius.robots import RobosuiteRobotConfig
+from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
+
+ROBOT_ARGS = ["--robot.type=robosuite_sim", "--robot.task=Lift"]
+KILL_HORIZON = "--robot.horizon=30"  # 1.5 s episodes at 20 fps
+PREINTV = 15
+
+
+def lift_env(horizon: int = 80) -> RobosuiteEnvConfig:
+    return RobosuiteEnvConfig(task="Lift", episode_length=horizon, render_mode=None)
+
+
+def lift_robot(task: str = "Lift", horizon: int = 80) -> RobosuiteRobotConfig:
+    return RobosuiteRobotConfig(task=task, horizon=horizon)
+
+
+def operator(quick: bool = False) -> SimulatedOperatorConfig:
+    """The simulated operator; ``quick`` makes it step in soon, so a short episode holds interventions."""
+    if quick:
+        return SimulatedOperatorConfig(task="Lift", reaction_frames=3, no_progress_frames=8)
+    return SimulatedOperatorConfig(task="Lift")
+
+
+def run(root: Path, env=None, robot=None, teleop=None, policy: Path | None = None, **options) -> dict:
+    """``record`` called from Python, as the rounds command does; ``options`` go to RecordConfig."""
+    dataset = {k.removeprefix("dataset_"): options.pop(k) for k in list(options) if k.startswith("dataset_")}
+    cfg = RecordConfig(
+        env=env,
+        robot=robot,
+        teleop=teleop or operator(),
+        policy=PolicyRef(path=policy),
+        dataset=RecordDatasetConfig(root=root, **dataset),
+        **options,
+    )
+    return record(cfg)
+
+
+def classes_of(root: Path) -> dict[int, np.ndarray]:
+    labels = read_labels(root)
+    return {int(e): labels.data_class[labels.episode_index == e] for e in np.unique(labels.episode_index)}
+
+
+def episode_columns(root: Path, episodes: list[int]) -> dict[int, np.ndarray]:
+    """Actions of the given episodes, read with plain LeRobotDataset."""
+    ds = LeRobotDataset("local/check", root=root)
+    actions = ds.hf_dataset.with_format("numpy")["action"]
+    index = np.asarray(ds.hf_dataset["episode_index"])
+    return {e: np.asarray(actions)[index == e] for e in episodes}
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory) -> tuple[Path, dict]:
+    root = tmp_path_factory.mktemp("rec") / "demos"
+    summary = run(root, env=lift_env(), dataset_num_episodes=2)
+    return root, summary
+
+
+@pytest.fixture(scope="module")
+def weak_policy(tmp_path_factory) -> Path:
+    """A randomly initialised small bc_rnn, saved the LeRobot way: deliberately weak."""
+    torch.manual_seed(0)
+    n_state, n_env = len(STATE_NAMES), ENV_STATE_DIMS["Lift"]
+    config = BCRNNConfig(
+        device="cpu",
+        rnn_hidden_dim=16,
+        rnn_num_layers=1,
+        input_features={
+            "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(n_state,)),
+            "observation.environment_state": PolicyFeature(type=FeatureType.ENV, shape=(n_env,)),
+        },
+        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(7,))},
+    )
+    policy = BCRNNPolicy(config)
+    stats = {
+        "observation.state": {"mean": torch.zeros(n_state), "std": torch.ones(n_state)},
+        "observation.environment_state": {"mean": torch.zeros(n_env), "std": torch.ones(n_env)},
+        "action": {"min": -torch.ones(7), "max": torch.ones(7)},
+    }
+    pre, post = make_pre_post_processors(config, dataset_stats=stats)
+    path = tmp_path_factory.mktemp("policy")
+    for part in (policy, pre, post):
+        part.save_pretrained(path)
+    return path
+
+
+def test_demonstrations_are_demo_round_zero_and_load(demos):
+    root, summary = demos
+    assert summary["mode"] == "demonstration" and summary["episodes_saved"] == 2
+    assert summary["class_counts"]["demo"] == summary["frames"] > 0
+    assert summary["successes"] == 2  # the expert solves Lift
+    labels = read_labels(root)
+    assert (labels.data_class == DataClass.DEMO).all() and (labels.round == 0).all()
+    ds = LeRobotDataset("local/demos", root=root)
+    assert ds.num_episodes == 2 and len(ds) == summary["frames"]
+    last = ds[len(ds) - 1]
+    assert bool(last["next.success"]) and bool(last["next.done"])
+
+
+def expected_preintv(raw: np.ndarray, window: int) -> set[int]:
+    """design.md section 2, written out: up to ``window`` ROBOT frames before each intervention start."""
+    marked = set()
+    for i in range(1, raw.size):
+        if raw[i] == DataClass.INTV and raw[i - 1] != DataClass.INTV:
+            j = i - 1
+            while j >= 0 and i - j <= window and raw[j] != DataClass.INTV:
+                if raw[j] == DataClass.ROBOT:
+                    marked.add(j)
+                j -= 1
+    return marked
+
+
+def test_deployment_labels_robot_intv_and_preintv(tmp_path, weak_policy):
+    root, rrd = tmp_path / "round1", tmp_path / "live.rrd"
+    summary = run(
+        root, env=lift_env(), teleop=operator(quick=True), policy=weak_policy, dataset_round=1,
+        dataset_num_episodes=3, stop=StopConfig(intv_frames=1), display=DisplayConfig(save=rrd),
+    )  # fmt: skip
+    assert summary["mode"] == "deployment" and summary["stopped_by"] == "stop.intv_frames"
+    assert summary["episodes_saved"] == 1 and summary["round_intv_frames"] >= 1
+    classes = classes_of(root)[0]
+    assert {DataClass.ROBOT, DataClass.INTV, DataClass.PREINTV} <= set(classes.tolist())
+    assert DataClass.DEMO not in classes
+    raw = np.where(classes == DataClass.PREINTV, DataClass.ROBOT, classes)
+    assert set(np.flatnonzero(classes == DataClass.PREINTV).tolist()) == expected_preintv(raw, PREINTV)
+    labels = read_labels(root)
+    assert (labels.round == 1).all() and labels.success is not None
+    ds = LeRobotDataset("local/round1", root=root)
+    assert len(ds) == classes.size and int(ds[0]["class"]) == classes[0]
+    recording = rdf.load_recording(rrd)
+    table = recording.view(index="frame", contents=INTV_COUNT_ENTITY).select().read_all()
+    assert table.num_rows == classes.size
+    logged = recording.view(index="frame", contents=CLASS_ENTITY).select().read_all()
+    assert logged.num_rows == classes.size
+
+
+def test_robot_type_runs_the_same_loop_as_the_gym_path(tmp_path, demos):
+    root, _ = demos
+    other = tmp_path / "robot_path"
+    run(other, robot=lift_robot(), dataset_num_episodes=1)
+    np.testing.assert_array_equal(episode_columns(other, [0])[0], episode_columns(root, [0])[0])
+
+
+def test_existing_dataset_is_refused_without_resume(demos):
+    root, _ = demos
+    with pytest.raises(SiriusDataError, match="--resume"):
+        run(root, robot=lift_robot())
+
+
+def test_resume_appends_and_keeps_saved_episodes(tmp_path, demos):
+    source, _ = demos
+    root = tmp_path / "resumed"
+    shutil.copytree(source, root)
+    before = episode_columns(root, [0, 1])
+    summary = run(root, robot=lift_robot(), resume=True, dataset_num_episodes=1)
+    assert summary["episode_indices"] == [2]
+    after = episode_columns(root, [0, 1, 2])
+    for e in (0, 1):
+        np.testing.assert_array_equal(after[e], before[e])
+    assert LeRobotDataset("local/resumed", root=root).num_episodes == 3
+
+
+def test_repair_drops_a_half_saved_episode(tmp_path, demos):
+    source, summary = demos
+    root = tmp_path / "half_saved"
+    shutil.copytree(source, root)
+    # What a kill in the middle of saving episode 2 leaves: its data file, a truncated metadata file,
+    # temporary images, and info.json already counting it.
+    data = sorted(root.glob("data/*/*.parquet"))
+    shutil.copy(data[-1], data[-1].with_name("file-009.parquet"))
+    meta = sorted(root.glob("meta/episodes/*/*.parquet"))
+    meta[-1].with_name("file-009.parquet").write_bytes(meta[-1].read_bytes()[:100])
+    (root / "images" / "observation.images.agentview").mkdir(parents=True)
+    (root / "tmpab12cd").mkdir()  # LeRobot encodes each video in a temporary folder under the root
+    info = json.loads((root / "meta" / "info.json").read_text())
+    info["total_episodes"] += 1
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    fixed = repair(root)
+    assert len(fixed) == 5, fixed
+    ds = LeRobotDataset("local/half_saved", root=root)
+    assert ds.num_episodes == 2 and len(ds) == summary["frames"]
+    assert repair(root) == []
+
+
+def test_cameras_are_recorded_as_videos(tmp_path):
+    root = tmp_path / "cams"
+    env = RobosuiteEnvConfig(task="Lift", episode_length=6, cameras=["agentview"], render_mode=None)
+    summary = run(root, env=env, dataset_num_episodes=1)
+    assert summary["frames"] == 6
+    ds = LeRobotDataset("local/cams", root=root)
+    frame = ds[5]["observation.images.agentview"]
+    assert tuple(frame.shape) == (3, 84, 84) and float(frame.max()) > 0
+    assert len(list(root.glob("videos/observation.images.agentview/*/*.mp4"))) == 1
+
+
+def test_feature_mismatches_are_named_before_the_first_step(demos, weak_policy, tmp_path):
+    root, _ = demos
+    square = lift_robot(task="NutAssemblySquare")
+    with pytest.raises(SiriusDataError, match=re.escape("'observation.environment_state' is float32 (10,)")):
+        run(root, robot=square, resume=True)
+    policy_says = "'observation.environment_state' is (10,) for the policy but (14,) for the robot"
+    with pytest.raises(SiriusDataError, match=re.escape(policy_says)):
+        run(tmp_path / "never", robot=square, policy=weak_policy, dataset_round=1)
+    assert not (tmp_path / "never").exists()
+
+
+def start_recording(root: Path) -> subprocess.Popen:
+    args = [*ROBOT_ARGS, KILL_HORIZON, "--teleop.type=simulated", f"--dataset.root={root}",
+            "--dataset.num_episodes=50", "--realtime=true"]  # fmt: skip
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
+    return subprocess.Popen(
+        [sys.executable, "-m", "lerobot_sirius", "record", *args],
+        stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
+    )  # fmt: skip
+
+
+def sealed_episodes(root: Path) -> int:
+    """Episodes whose metadata file is complete (each episode has its own; a readable footer = sealed)."""
+    count = 0
+    for path in root.glob("meta/episodes/*/*.parquet"):
+        with contextlib.suppress(OSError, pa.ArrowInvalid):
+            count += pq.read_metadata(path).num_rows
+    return count
+
+
+Recording = tuple[Path, subprocess.Popen, str]
+
+
+def signal_recordings(base: Path, signals: list[signal.Signals]) -> dict[str, Recording]:
+    """Real recordings run side by side; each gets its signal mid-episode, after one saved episode."""
+    procs = {sig: (base / sig.name, start_recording(base / sig.name)) for sig in signals}
+    pending, deadline = set(signals), time.monotonic() + 180
+    while pending and time.monotonic() < deadline:
+        for sig in list(pending):
+            root, proc = procs[sig]
+            assert proc.poll() is None, f"recording for {sig.name} exited early"
+            if sealed_episodes(root) >= 1:
+                time.sleep(0.5)  # well inside the next 1.5 s episode
+                proc.send_signal(sig)
+                pending.discard(sig)
+        time.sleep(0.05)
+    assert not pending, "recordings did not save an episode in time"
+    return {sig.name: (root, proc, proc.communicate(timeout=60)[0]) for sig, (root, proc) in procs.items()}
+
+
+@pytest.fixture(scope="module")
+def killed(tmp_path_factory) -> dict[str, Recording]:
+    return signal_recordings(tmp_path_factory.mktemp("kill"), [signal.SIGTERM, signal.SIGKILL])
+
+
+def check_clean_stop(root: Path, proc: subprocess.Popen, stdout: str, name: str) -> None:
+    assert proc.returncode == {"SIGINT": 130, "SIGTERM": 143}[name]
+    summary = json.loads(stdout[stdout.index("{") :])
+    assert summary["stopped_by"] == name and summary["episodes_saved"] >= 1
+    assert summary["discarded"] <= 1
+    assert 10.0 < summary["achieved_hz"] <= 20.5  # paced at the dataset's 20 fps
+    ds = LeRobotDataset("local/killed", root=root)
+    assert ds.num_episodes == summary["episodes_saved"]
+    assert len(ds) == summary["frames"]
+    assert repair(root) == []
+
+
+def test_sigterm_stops_cleanly_keeping_saved_episodes(killed):
+    check_clean_stop(*killed["SIGTERM"], "SIGTERM")
+
+
+@pytest.mark.slow
+def test_sigint_stops_cleanly_keeping_saved_episodes(tmp_path):
+    check_clean_stop(*signal_recordings(tmp_path, [signal.SIGINT])["SIGINT"], "SIGINT")
+
+
+def test_hard_kill_loses_no_saved_episode_and_resume_appends(killed):
+    root, proc, _ = killed["SIGKILL"]
+    assert proc.returncode == -signal.SIGKILL
+    ds = LeRobotDataset("local/killed", root=root)  # loads as left by the kill, before any repair
+    saved = ds.num_episodes
+    assert saved >= 1
+    before = episode_columns(root, list(range(saved)))
+    summary = run(root, robot=lift_robot(horizon=30), resume=True, dataset_num_episodes=1)
+    assert summary["episode_indices"] == [saved]
+    after = episode_columns(root, list(range(saved + 1)))
+    for e in range(saved):
+        np.testing.assert_array_equal(after[e], before[e])
