@@ -17,7 +17,10 @@ from lerobot_sirius.labels import SiriusDataError
 COMMANDS: dict[str, str] = {
     "stats": "class counts, P(c), P*(c), w(c) and workload metrics of a dataset",
     "memory": "plan or apply episode eviction to a fixed-size memory",
+    "eval": "autonomous success rate (95 % CI) of a policy or the scripted expert in simulation",
+    "record": "record demonstrations or a gated deployment (operator takes over) into a round dataset",
     "train": "train a policy (bc_rnn) with Sirius weighting on LeRobot's training loop",
+    "rounds": "warm start + rounds of gated deployment and learning (the paper's protocol)",
     "viz": "rerun: intervention timelines, workload per round, rollout playback",
     "push": "push a round/memory dataset or a trained policy to a hub",
     "pull": "pull a dataset or a policy from a hub into a local root",

@@ -1,0 +1,21 @@
+"""Simulated worlds: robosuite tasks as Gymnasium environments, registered with LeRobot and Gymnasium.
+
+Importing this package registers ``--env.type=robosuite`` with LeRobot and the gym ids
+``lerobot_sirius/<task>`` (lazily: robosuite is imported only when an environment is made). For
+``lerobot-eval`` pass ``--env.discover_packages_path=lerobot_sirius.envs`` so that it imports it.
+"""
+
+import gymnasium as gym
+
+from lerobot_sirius.envs.configuration_robosuite import GYM_NAMESPACE, RobosuiteEnvConfig
+from lerobot_sirius.envs.robosuite_env import TASK_HORIZONS
+
+for _task in TASK_HORIZONS:
+    if f"{GYM_NAMESPACE}/{_task}" not in gym.registry:
+        gym.register(
+            id=f"{GYM_NAMESPACE}/{_task}",
+            entry_point="lerobot_sirius.envs.robosuite_env:RobosuiteEnv",
+            kwargs={"task": _task},
+        )
+
+__all__ = ["RobosuiteEnvConfig"]

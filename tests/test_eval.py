@@ -1,0 +1,109 @@
+"""``lerobot-sirius eval``: expert and pretrained-policy evaluation, JSON shape, confidence interval."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.policies.factory import make_pre_post_processors
+
+from lerobot_sirius.cli import main as cli_main
+from lerobot_sirius.commands.eval import evaluate, wilson_interval
+from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+from lerobot_sirius.experts import make_expert
+from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
+from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
+
+EPISODE_KEYS = {"seed", "success", "length"}
+
+
+def check_result(result: dict, n: int, seed: int) -> None:
+    assert result["n_episodes"] == n
+    assert [e["seed"] for e in result["episodes"]] == list(range(seed, seed + n))
+    assert all(set(e) == EPISODE_KEYS for e in result["episodes"])
+    successes = sum(e["success"] for e in result["episodes"])
+    assert result["success_rate"] == successes / n
+    low, high = result["success_ci95"]
+    assert 0.0 <= low <= result["success_rate"] <= high <= 1.0
+    assert result["mean_episode_length"] == np.mean([e["length"] for e in result["episodes"]])
+    json.dumps(result)
+
+
+def test_cli_expert_json_over_two_workers(capsys):
+    argv = ["eval", "--policy.type=expert", "--env.task=Lift", "--eval.n_episodes=2", "--eval.n_workers=2",
+            "--eval.seed=10", "--json"]
+    assert cli_main(argv) == 0
+    result = json.loads(capsys.readouterr().out)
+    check_result(result, n=2, seed=10)
+    assert result["policy"] == "expert" and result["success_rate"] == 1.0
+    assert all(e["length"] < result["horizon"] for e in result["episodes"])
+
+
+def tiny_trained_policy(path, steps: int = 5) -> None:
+    """A small bc_rnn fitted for a few steps on windows of one Lift expert episode, saved LeRobot-style."""
+    env, expert = RobosuiteEnv(task="Lift"), make_expert("Lift")
+    obs, _ = env.reset(seed=0)
+    expert.reset(0)
+    states, actions = [], []
+    for _ in range(30):
+        action = expert.act(env)
+        states.append(obs["agent_pos"])
+        actions.append(action)
+        obs, *_ = env.step(action)
+    states, actions = torch.from_numpy(np.array(states)), torch.from_numpy(np.array(actions))
+    config = BCRNNConfig(
+        device="cpu",
+        rnn_hidden_dim=16,
+        input_features={"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(9,))},
+        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(7,))},
+    )
+    policy = BCRNNPolicy(config)
+    stats = {
+        "observation.state": {"mean": states.mean(0), "std": states.std(0) + 1e-3},
+        "action": {"min": -torch.ones(7), "max": torch.ones(7)},
+    }
+    pre, post = make_pre_post_processors(config, dataset_stats=stats)
+    optimizer = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    windows = torch.stack([torch.arange(i, i + config.seq_length) for i in range(0, 20, 5)])
+    batch = pre({"observation.state": states[windows], "action": actions[windows]})
+    batch["action_is_pad"] = torch.zeros(windows.shape, dtype=torch.bool)
+    for _ in range(steps):
+        loss, _ = policy.forward(batch)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    policy.save_pretrained(path)
+    pre.save_pretrained(path)
+    post.save_pretrained(path)
+
+
+def test_eval_on_a_tiny_trained_policy_returns_well_formed_json(tmp_path, capsys):
+    tiny_trained_policy(tmp_path / "policy")
+    argv = ["eval", f"--policy.path={tmp_path / 'policy'}", "--env.task=Lift", "--env.episode_length=15",
+            "--eval.n_episodes=2", "--eval.seed=3", f"--output={tmp_path / 'out.json'}", "--json"]
+    assert cli_main(argv) == 0
+    printed = json.loads(capsys.readouterr().out)
+    check_result(printed, n=2, seed=3)
+    assert printed == json.loads((tmp_path / "out.json").read_text())
+    assert printed["policy"] == str(tmp_path / "policy")
+    assert all(e["length"] == 15 and e["success"] is False for e in printed["episodes"])
+
+
+def test_missing_policy_is_a_one_line_error(tmp_path, capsys):
+    assert cli_main(["eval", "--env.task=Lift"]) == 1
+    assert cli_main(["eval", f"--policy.path={tmp_path}", "--env.task=Lift"]) == 1
+    err = capsys.readouterr().err
+    assert "--policy.path=DIR" in err and f"--policy.path={tmp_path}: no config.json" in err
+
+
+def test_wilson_interval_bounds():
+    assert wilson_interval(0, 50)[0] == 0.0 and 0.0 < wilson_interval(0, 50)[1] < 0.1
+    assert wilson_interval(50, 50)[1] == 1.0 and 0.9 < wilson_interval(50, 50)[0] < 1.0
+    low, high = wilson_interval(25, 50)
+    assert low == pytest.approx(1 - high) and 0.35 < low < 0.37
+
+
+def test_python_entry_point_matches_cli_seeds():
+    result = evaluate("Lift", n_episodes=1, n_workers=1, seed=10)
+    assert result["episodes"][0]["seed"] == 10 and result["episodes"][0]["success"]
