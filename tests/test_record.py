@@ -170,6 +170,25 @@ def test_deployment_labels_robot_intv_and_preintv(tmp_path, weak_policy):
     assert logged.num_rows == classes.size
 
 
+def test_policy_source_swaps_the_policy_between_episodes(tmp_path, weak_policy):
+    """A deployment asks its policy source at every episode start (rounds, parallel mode)."""
+    second = tmp_path / "second_policy"
+    shutil.copytree(weak_policy, second)
+    asked: list[Path] = []
+
+    def source() -> Path:
+        asked.append(weak_policy if len(asked) < 1 else second)
+        return asked[-1]
+
+    cfg = RecordConfig(
+        env=lift_env(horizon=20), teleop=operator(), policy=PolicyRef(path=weak_policy),
+        dataset=RecordDatasetConfig(root=tmp_path / "round", round=1, num_episodes=3),
+    )  # fmt: skip
+    summary = record(cfg, policy_source=source)
+    assert len(asked) == 3
+    assert summary["episode_policies"] == [str(weak_policy), str(second), str(second)]
+
+
 def test_robot_type_runs_the_same_loop_as_the_gym_path(tmp_path, demos):
     root, _ = demos
     other = tmp_path / "robot_path"

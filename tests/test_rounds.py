@@ -114,3 +114,6 @@ def test_kill_after_first_round_then_resume(tmp_path):
     results = json.loads((out / "results.json").read_text())
     assert [row["round"] for row in results["rounds"]] == [0, 1, 2]
     assert (out / "stages" / "eval_policy_003.json").exists()
+    # parallel mode: round 2 ran pi_1 until pi_2 (trained at the same time) was ready
+    deployed = results["rounds"][2]["deployed_policies"]
+    assert len(deployed) == 2 and set(deployed) <= {"policy_001", "policy_002"}

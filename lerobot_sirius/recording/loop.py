@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -148,6 +149,20 @@ class Session:
     interrupts: InterruptGuard
     keys: dict[str, bool] = field(default_factory=dict)
     step: int = 0
+    # Called at every episode start; a different folder swaps the deployed policy (rounds, parallel mode).
+    policy_source: Callable[[], Path] | None = None
+    # Policy folder used by each saved episode, in order.
+    episode_policies: list[str] = field(default_factory=list)
+
+    def refresh_policy(self) -> None:
+        """Load the policy ``policy_source`` names now, if it is not the one deployed."""
+        if self.policy_source is None:
+            return
+        path = Path(self.policy_source())
+        if self.policy is None or Path(self.policy.config.pretrained_path) != path:
+            policy = PolicyRunner(path, self.cfg.policy.device)
+            policy.check_features(self.features)
+            self.policy = policy
 
     @property
     def episodic(self) -> bool:
@@ -289,6 +304,7 @@ def summarize(s: Session, saved: list[int], stopped_by: str, discarded: int, suc
         "successes": successes,
         "discarded": discarded,
         "stopped_by": stopped_by,
+        "episode_policies": s.episode_policies,
         **s.rate.summary(),
     }
 
@@ -303,6 +319,7 @@ def record_episodes(s: Session) -> dict:
     stopped_by = "num_episodes"
     progress = tqdm(total=cfg.dataset.num_episodes, desc=f"round {s.writer.round_index}", unit="episode")
     while len(saved) < cfg.dataset.num_episodes:
+        s.refresh_policy()
         outcome = run_episode(s, s.writer.num_episodes)
         if outcome.reason not in SAVED_REASONS:
             s.writer.discard()
@@ -316,6 +333,8 @@ def record_episodes(s: Session) -> dict:
             s.writer.mark_outcome(outcome.reason == "success")
         save_start = time.perf_counter()
         saved.append(s.writer.save())
+        if s.policy is not None:
+            s.episode_policies.append(str(s.policy.config.pretrained_path))
         save_s += time.perf_counter() - save_start
         successes += outcome.success
         intv_total += outcome.intv_frames
@@ -339,8 +358,12 @@ def record_episodes(s: Session) -> dict:
     return summary
 
 
-def record(cfg: RecordConfig) -> dict:
-    """Record one session as configured; returns the summary (see ``summarize``)."""
+def record(cfg: RecordConfig, policy_source: Callable[[], Path] | None = None) -> dict:
+    """Record one session as configured; returns the summary (see ``summarize``).
+
+    ``policy_source`` (deployment only) is asked for the policy folder at every episode start, so a
+    long deployment can switch to a newer policy between episodes.
+    """
     policy = PolicyRunner(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
     robot = make_robot(cfg)
     features = robot_features(robot, cfg.dataset.video)
@@ -362,7 +385,7 @@ def record(cfg: RecordConfig) -> dict:
         with InterruptGuard() as interrupts:
             session = Session(
                 cfg, robot, teleop, policy, writer, features, episode_task(cfg, robot),
-                RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys,
+                RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys, policy_source=policy_source,
             )  # fmt: skip
             return record_episodes(session)
     finally:

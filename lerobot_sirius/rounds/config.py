@@ -46,19 +46,14 @@ class DeploymentConfig:
     num_episodes: int | None = None
     # Safety cap for the INTV rule (a policy that never needs help would otherwise deploy forever).
     max_episodes: int = 60
-    # In parallel mode the deployment switches to a newly finished policy at an episode start; the
-    # newest policy is looked for every this many episodes.
-    policy_check_episodes: int = 1
 
     def __post_init__(self) -> None:
         if (self.intv_fraction is None) == (self.num_episodes is None):
             raise SiriusDataError(
                 "give exactly one of --deployment.intv_fraction or --deployment.num_episodes"
             )
-        if self.max_episodes < 1 or self.policy_check_episodes < 1:
-            raise SiriusDataError(
-                "--deployment.max_episodes and --deployment.policy_check_episodes must be >= 1"
-            )
+        if self.max_episodes < 1:
+            raise SiriusDataError(f"--deployment.max_episodes={self.max_episodes} must be >= 1")
 
 
 @dataclass

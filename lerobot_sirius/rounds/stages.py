@@ -18,6 +18,7 @@ from lerobot.configs.policies import PreTrainedConfig
 
 from lerobot_sirius.commands.eval import evaluate
 from lerobot_sirius.dataset import load_info, read_episodes, read_labels
+from lerobot_sirius.labels import SiriusDataError
 from lerobot_sirius.memory import MemoryConfig, plan_memory
 from lerobot_sirius.memory_dataset import materialize, merge_rounds
 from lerobot_sirius.recording.config import PolicyRef, RecordConfig, RecordDatasetConfig, StopConfig
@@ -121,23 +122,26 @@ def round_finished(cfg: RoundsConfig, root: Path, r: int, target: int | None) ->
     return target is not None and n > 0 and int(read_episodes(root).intv_frames.sum()) >= target
 
 
-def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, newest_up_to: int) -> None:
-    """Deploy the newest finished policy (index <= ``newest_up_to``) with the operator into round ``r``."""
+def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, up_to: int) -> None:
+    """Deploy into round ``r`` with the operator; each episode runs the newest finished pi_k (k <= up_to)."""
     stage, root = record_stage(r), layout.round_dataset(r)
     if layout.done(stage):
         return
     limit_threads(cfg)
     target = deployment_target(cfg, layout)
     cap = cfg.deployment.num_episodes or cfg.deployment.max_episodes
-    used: list[str] = []
     start = time.perf_counter()
-    while not round_finished(cfg, root, r, target):
-        k = layout.newest_policy(newest_up_to)
-        chunk = cfg.deployment.policy_check_episodes if cfg.parallel else cap
-        chunk = min(chunk, cap - recorded_episodes(root))
-        before = recorded_episodes(root)
-        record(record_config(cfg, root, r, chunk, layout.policy(k), target))
-        used += [f"policy_{k:03d}"] * (recorded_episodes(root) - before)
+    if not round_finished(cfg, root, r, target):
+
+        def newest() -> Path:
+            return layout.policy(layout.newest_policy(up_to))
+
+        summary = record(record_config(cfg, root, r, cap - recorded_episodes(root), newest(), target), newest)
+        if not round_finished(cfg, root, r, target):
+            raise SiriusDataError(f"round {r}: recording stopped early ({summary['stopped_by']})")
+        used = [Path(p).parents[2].name for p in summary["episode_policies"]]
+    else:
+        used = []
     episodes = read_episodes(root)
     layout.finish(
         stage,
