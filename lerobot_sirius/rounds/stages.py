@@ -79,7 +79,6 @@ def record_config(
         stop=StopConfig(intv_frames=stop_intv),
         resume=root.exists(),
         seed=cfg.seed + ROUND_SEED_STRIDE * r,
-        realtime=False,
     )
 
 
@@ -240,6 +239,7 @@ def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         horizon=cfg.env.episode_length,
         cameras=tuple(cfg.env.cameras),
         image_size=cfg.env.image_size,
+        device=cfg.policy.device or "cpu",
         progress=True,
     )
     path = layout.eval_result(k)

@@ -8,7 +8,6 @@ This class only turns its state into a gated 7-D action (rotation stays zero) an
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from lerobot.teleoperators.gamepad.gamepad_utils import GamepadController, InputController
@@ -16,8 +15,8 @@ from lerobot.teleoperators.utils import TeleopEvents
 
 from lerobot_sirius.labels import SiriusDataError
 from lerobot_sirius.teleop.config import GatedTeleopConfig
-from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
-from lerobot_sirius.teleop.spacemouse import ACTION_NAMES, GRIPPER_CLOSED, GRIPPER_OPEN
+from lerobot_sirius.teleop.gated import ACTION_NAMES, EpisodeEvent, GatedTeleoperator, OperatorCommand
+from lerobot_sirius.teleop.spacemouse import GRIPPER_CLOSED, GRIPPER_OPEN
 
 END_STATUS_EVENTS: dict[TeleopEvents, EpisodeEvent] = {
     TeleopEvents.SUCCESS: EpisodeEvent.SUCCESS,
@@ -49,26 +48,8 @@ class GamepadGatedTeleop(GatedTeleoperator):
         self._events: set[EpisodeEvent] = set()
 
     @property
-    def action_features(self) -> dict:
-        return dict.fromkeys(ACTION_NAMES, float)
-
-    @property
-    def feedback_features(self) -> dict:
-        return {}
-
-    @property
     def is_connected(self) -> bool:
         return self.controller is not None
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate."""
-
-    def configure(self) -> None:
-        """Nothing to configure."""
 
     def connect(self, calibrate: bool = True) -> None:
         try:
@@ -84,9 +65,6 @@ class GamepadGatedTeleop(GatedTeleoperator):
         if self.controller is not None:
             self.controller.stop()
             self.controller = None
-
-    def send_feedback(self, feedback: dict[str, Any]) -> None:
-        """No rumble feedback is used."""
 
     def poll(self) -> bool:
         """Read the controller once: update gripper and events; returns whether the bumper is held."""

@@ -34,8 +34,37 @@ class OperatorCommand:
     action: np.ndarray | None = None
 
 
+# Actions of the gated devices: an end-effector pose delta and a gripper command (robosuite's OSC_POSE).
+ACTION_NAMES: tuple[str, ...] = ("dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper")
+
+
 class GatedTeleoperator(Teleoperator, abc.ABC):
-    """A ``Teleoperator`` that can also gate control between itself and a robot policy."""
+    """A ``Teleoperator`` that can also gate control between itself and a robot policy.
+
+    It fills in LeRobot's abstract methods that none of our operators needs (no calibration, no
+    configuration, no feedback channel, the end-effector action space); a device that has them overrides.
+    """
+
+    @property
+    def action_features(self) -> dict:
+        return dict.fromkeys(ACTION_NAMES, float)
+
+    @property
+    def feedback_features(self) -> dict:
+        return {}
+
+    @property
+    def is_calibrated(self) -> bool:
+        return True
+
+    def calibrate(self) -> None:
+        """Nothing to calibrate."""
+
+    def configure(self) -> None:
+        """Nothing to configure."""
+
+    def send_feedback(self, feedback: dict) -> None:
+        """No feedback channel."""
 
     @abc.abstractmethod
     def reset_episode(self, seed: int | None = None) -> None:

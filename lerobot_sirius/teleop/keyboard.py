@@ -8,15 +8,14 @@ because LeRobot's listener queues character keys only.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from lerobot.teleoperators.keyboard import KeyboardTeleop, KeyboardTeleopConfig
 
 from lerobot_sirius.labels import SiriusDataError
 from lerobot_sirius.teleop.config import GatedTeleopConfig
-from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
-from lerobot_sirius.teleop.spacemouse import ACTION_NAMES, GRIPPER_CLOSED, GRIPPER_OPEN
+from lerobot_sirius.teleop.gated import ACTION_NAMES, EpisodeEvent, GatedTeleoperator, OperatorCommand
+from lerobot_sirius.teleop.spacemouse import GRIPPER_CLOSED, GRIPPER_OPEN
 
 # key -> (action dimension, direction)
 DEFAULT_MOTION_KEYS: dict[str, tuple[int, int]] = {
@@ -54,26 +53,8 @@ class KeyboardGatedTeleop(GatedTeleoperator):
         self._events: set[EpisodeEvent] = set()
 
     @property
-    def action_features(self) -> dict:
-        return dict.fromkeys(ACTION_NAMES, float)
-
-    @property
-    def feedback_features(self) -> dict:
-        return {}
-
-    @property
     def is_connected(self) -> bool:
         return self.keys.is_connected
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate."""
-
-    def configure(self) -> None:
-        """Nothing to configure."""
 
     def connect(self, calibrate: bool = True) -> None:
         self.keys.connect()
@@ -83,9 +64,6 @@ class KeyboardGatedTeleop(GatedTeleoperator):
     def disconnect(self) -> None:
         if self.keys.is_connected:
             self.keys.disconnect()
-
-    def send_feedback(self, feedback: dict[str, Any]) -> None:
-        """A keyboard has no feedback channel."""
 
     def handle_key(self, key: str, pressed: bool) -> None:
         """Apply one key press or release; toggles and events fire on the press edge only."""

@@ -77,14 +77,6 @@ class SimulatedOperator(GatedTeleoperator):
         self.env = env.unwrapped
 
     @property
-    def action_features(self) -> dict:
-        return {name: float for name in ACTION_NAMES}
-
-    @property
-    def feedback_features(self) -> dict:
-        return {}
-
-    @property
     def is_connected(self) -> bool:
         return self.env is not None
 
@@ -92,21 +84,8 @@ class SimulatedOperator(GatedTeleoperator):
         if self.env is None:
             raise SiriusDataError("--teleop.type=simulated: attach(env) must be called before connect()")
 
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate: the operator is software."""
-
-    def configure(self) -> None:
-        """Nothing to configure: thresholds come from the config."""
-
     def get_action(self) -> dict[str, float]:
         return dict(zip(ACTION_NAMES, self._last_action.tolist(), strict=True))
-
-    def send_feedback(self, feedback: dict) -> None:
-        """Feedback (forces, haptics) has no meaning for a simulated operator."""
 
     def disconnect(self) -> None:
         self.env = None

@@ -17,13 +17,12 @@ import numpy as np
 
 from lerobot_sirius.labels import SiriusDataError
 from lerobot_sirius.teleop.config import GatedTeleopConfig
-from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
+from lerobot_sirius.teleop.gated import ACTION_NAMES, EpisodeEvent, GatedTeleoperator, OperatorCommand
 from lerobot_sirius.teleop.spacemouse_hid import SPACEMOUSE_VENDOR_IDS, SpaceMouseState
 
 GRIPPER_BUTTON = 0
 EPISODE_BUTTON = 1
 GRIPPER_OPEN, GRIPPER_CLOSED = -1.0, 1.0
-ACTION_NAMES: tuple[str, ...] = ("dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper")
 UDEV_RULE = 'SUBSYSTEM=="hidraw", ATTRS{idVendor}=="256f", MODE="0666"'
 MAX_REPORTS_PER_STEP = 64
 REPORT_SIZE = 13
@@ -74,26 +73,8 @@ class SpaceMouseTeleop(GatedTeleoperator):
         self._events: set[EpisodeEvent] = set()
 
     @property
-    def action_features(self) -> dict:
-        return dict.fromkeys(ACTION_NAMES, float)
-
-    @property
-    def feedback_features(self) -> dict:
-        return {}
-
-    @property
     def is_connected(self) -> bool:
         return self.device is not None
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate: the device reports zero at rest."""
-
-    def configure(self) -> None:
-        """Nothing to configure on the device."""
 
     def connect(self, calibrate: bool = True) -> None:
         self.device = open_spacemouse(self.config.vendor_id, self.config.product_id)
@@ -102,9 +83,6 @@ class SpaceMouseTeleop(GatedTeleoperator):
         if self.device is not None:
             self.device.close()
             self.device = None
-
-    def send_feedback(self, feedback: dict[str, Any]) -> None:
-        """The SpaceMouse has no feedback channel."""
 
     def feed(self, report: bytes | bytearray | list[int], now: float | None = None) -> None:
         """Apply one HID input report read from the device (or recorded) at time ``now``."""
