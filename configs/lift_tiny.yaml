@@ -23,6 +23,7 @@ memory:
   strategy: lfi
 train:
   steps: 30
+  finetune_steps: 20
   batch_size: 8
   save_freq: 30
   log_freq: 10

@@ -122,3 +122,38 @@ def test_merge_rounds_with_lerobot_aggregation(tmp_path):
     )
     assert read_episodes(merged).round.tolist() == ROUNDS
     assert LeRobotDataset("local/merged", root=merged).num_episodes == 6
+
+
+def sealed_dataset(root, episodes: list[list[int]], round_index: int):
+    """A dataset written the recorder's way: every saved episode sealed into files of its own."""
+    from lerobot_sirius.recording.config import RecordDatasetConfig
+    from lerobot_sirius.recording.writer import RoundWriter
+    from lerobot_sirius.synthetic import low_dim_features
+
+    cfg = RecordDatasetConfig(repo_id="local/sealed", root=root, round=round_index, video=False)
+    writer = RoundWriter.open(cfg, low_dim_features(), "synthetic", resume=False)
+    for classes in episodes:
+        for c in classes:
+            frame = {
+                "observation.state": np.zeros(9, np.float32),
+                "action": np.zeros(7, np.float32),
+                "next.success": np.array([False]),
+                "task": "t",
+            }
+            writer.add(frame, c)
+        writer.save()
+    writer.close()
+    return root
+
+
+def test_merge_of_multi_file_rounds_can_be_evicted(tmp_path):
+    """LeRobot's aggregation mislabels where episode metadata lives when a source spans several files."""
+    r0 = sealed_dataset(tmp_path / "r0", [[D] * 5, [D] * 5], 0)
+    r1 = sealed_dataset(tmp_path / "r1", [[R] * 4 + [I] * 2, [R] * 6, [R, I, I, R]], 1)
+    assert len(list((r1 / "meta" / "episodes").rglob("*.parquet"))) == 3
+    merged = merge_rounds([r0, r1], tmp_path / "merged")
+    p = plan_memory(read_episodes(merged), MemoryConfig(capacity=4, strategy="lfi"))
+    assert p.evicted == [3]
+    out = materialize(merged, p, tmp_path / "memory")
+    assert read_episodes(out).length.tolist() == [5, 5, 6, 4]
+    assert LeRobotDataset("local/memory", root=out).num_episodes == 4

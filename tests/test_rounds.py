@@ -74,6 +74,8 @@ def test_tiny_run_writes_every_output(finished_run):
         image = Image.open(out / "plots" / f"{name}.png")
         assert image.width > 100 and image.height > 100
     assert (out / "rounds.rrd").stat().st_size > 1000
+    trained = [json.loads((out / "stages" / f"train_policy_{k:03d}.json").read_text()) for k in (1, 2, 3)]
+    assert [t["steps"] for t in trained] == [30, 20, 20]  # pi_2, pi_3 fine-tune their predecessor
     for k in (1, 2, 3):
         policy = BCRNNPolicy.from_pretrained(
             out / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / "pretrained_model"

@@ -68,6 +68,8 @@ class RoundsTrainConfig:
     seed: int = 1000
     # Start pi_(k+1) from pi_k's weights (faster rounds); false trains every policy from scratch.
     init_from_previous: bool = True
+    # Steps of the policies started from their predecessor's weights (None: ``steps``).
+    finetune_steps: int | None = None
 
 
 @dataclass

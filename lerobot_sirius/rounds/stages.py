@@ -202,6 +202,8 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
     resume = (run / "checkpoints" / "last").is_dir()
     if run.exists() and not resume:
         shutil.rmtree(run)
+    finetune = k > 1 and cfg.train.init_from_previous
+    steps = cfg.train.finetune_steps if finetune and cfg.train.finetune_steps else cfg.train.steps
     train_cfg = TrainConfig(
         dataset=TrainDatasetConfig(
             root=layout.memory(k - 1), repo_id=f"local/{cfg.output_dir.name}_memory_{k - 1:03d}"
@@ -210,7 +212,7 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         weighting=cfg.weighting,
         memory=MemoryConfig(),
         output_dir=run,
-        steps=cfg.train.steps,
+        steps=steps,
         batch_size=cfg.train.batch_size,
         num_workers=cfg.train.num_workers,
         seed=cfg.train.seed + k,
@@ -221,7 +223,7 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
     start = time.perf_counter()
     train(train_cfg)
     layout.finish(
-        stage, {"steps": cfg.train.steps, "train_time_s": time.perf_counter() - start, "resumed": resume}
+        stage, {"steps": steps, "train_time_s": time.perf_counter() - start, "resumed": resume}
     )
 
 
