@@ -55,6 +55,7 @@ from lerobot.utils.train_utils import (
 )
 from torch.optim.lr_scheduler import LRScheduler
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 import lerobot_sirius.policies  # noqa: F401  (registers --policy.type=bc_rnn)
 from lerobot_sirius.configs import DatasetRef
@@ -376,6 +377,22 @@ def train(cfg: TrainConfig) -> Path:
     batches = cycle(run.loader)
     progress = tqdm(total=cfg.steps, initial=run.step, desc="train", unit="step")
     checkpoint = last_checkpoint(run.out) if cfg.resume else None
+    with logging_redirect_tqdm():
+        checkpoint = run_steps(cfg, run, tracker, batches, progress, wandb_logger, checkpoint)
+    progress.close()
+    return checkpoint / PRETRAINED_MODEL_DIR
+
+
+def run_steps(
+    cfg: TrainConfig,
+    run: Run,
+    tracker: MetricsTracker,
+    batches: Iterator[dict],
+    progress: tqdm,
+    wandb_logger: WandBLogger | None,
+    checkpoint: Path | None,
+) -> Path:
+    """The step loop: update, log (log lines above the progress bar), checkpoint; returns the last one."""
     while run.step < cfg.steps:
         batch = next_batch(run, batches, tracker)
         tracker, output = update_policy(
@@ -401,8 +418,7 @@ def train(cfg: TrainConfig) -> Path:
             checkpoint = save(run)
             if wandb_logger and not cfg.wandb.disable_artifact:
                 wandb_logger.log_policy(checkpoint)
-    progress.close()
-    return checkpoint / PRETRAINED_MODEL_DIR
+    return checkpoint
 
 
 def log_weights(sampler: SiriusSampler, plan: MemoryPlan, root: Path) -> None:
