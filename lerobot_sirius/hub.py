@@ -164,9 +164,7 @@ def push_dataset(
     api = HfApi(token=token)
     ignore = ["images/", *([] if push_videos else ["videos/"])]
     with hub_errors(repo_id, "dataset", branch):
-        url = api.create_repo(repo_id, repo_type="dataset", private=private, exist_ok=True)
-        if branch:
-            api.create_branch(repo_id, branch=branch, repo_type="dataset", exist_ok=True)
+        url = ensure_repo(api, repo_id, "dataset", private, branch)
         api.upload_folder(
             repo_id=repo_id,
             folder_path=root,
@@ -186,7 +184,7 @@ def push_dataset(
         with contextlib.suppress(RevisionNotFoundError):
             api.delete_tag(repo_id, tag=CODEBASE_VERSION, repo_type="dataset")
         api.create_tag(repo_id, tag=CODEBASE_VERSION, revision=branch, repo_type="dataset")
-    return str(url)
+    return url
 
 
 def _require_empty(path: Path, flag: str) -> None:
@@ -215,6 +213,14 @@ def check_policy_folder(path: Path) -> None:
         )
 
 
+def ensure_repo(api: HfApi, repo_id: str, repo_type: str, private: bool, branch: str | None) -> str:
+    """Create the repo (and ``branch``) unless they exist; returns the repo URL."""
+    url = api.create_repo(repo_id, repo_type=repo_type, private=private, exist_ok=True)
+    if branch:
+        api.create_branch(repo_id, branch=branch, repo_type=repo_type, exist_ok=True)
+    return str(url)
+
+
 def push_policy(path: Path, repo_id: str, branch: str | None = None, private: bool = False) -> str:
     """Upload a ``pretrained_model`` folder to the model repo ``repo_id``; returns the repo URL."""
     require_online()
@@ -222,9 +228,7 @@ def push_policy(path: Path, repo_id: str, branch: str | None = None, private: bo
     check_policy_folder(path)
     api = HfApi(token=token)
     with hub_errors(repo_id, "policy", branch):
-        url = api.create_repo(repo_id, repo_type="model", private=private, exist_ok=True)
-        if branch:
-            api.create_branch(repo_id, branch=branch, repo_type="model", exist_ok=True)
+        url = ensure_repo(api, repo_id, "model", private, branch)
         api.upload_folder(
             repo_id=repo_id,
             folder_path=path,
@@ -232,7 +236,7 @@ def push_policy(path: Path, repo_id: str, branch: str | None = None, private: bo
             revision=branch,
             commit_message="Upload policy",
         )
-    return str(url)
+    return url
 
 
 def pull_policy(repo_id: str, path: Path, revision: str | None = None) -> Path:
