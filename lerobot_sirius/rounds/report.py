@@ -50,14 +50,6 @@ def write_results(path: Path, rows: list[RoundResult], meta: dict) -> Path:
     return path
 
 
-def load_results(path: Path) -> list[RoundResult]:
-    """The rows of an existing ``results.json`` (used when a run resumes)."""
-    if not path.is_file():
-        return []
-    rows = json.loads(path.read_text())["rounds"]
-    return [RoundResult(**{**r, "success_ci": tuple(r["success_ci"])}) for r in rows]
-
-
 def results_table(rows: list[RoundResult]) -> str:
     """The per-round table printed at the end of a run."""
     headers = [

@@ -167,8 +167,7 @@ def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: Run
     shutil.rmtree(out, ignore_errors=True)
     shutil.rmtree(merged, ignore_errors=True)
     merge_rounds(sources, merged)
-    memory_cfg: MemoryConfig = cfg.memory
-    plan = plan_memory(read_episodes(merged), memory_cfg)
+    plan = plan_memory(read_episodes(merged), cfg.memory)
     materialize(merged, plan, out)
     shutil.rmtree(merged)
     labels = read_labels(out)
@@ -222,9 +221,7 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
     )
     start = time.perf_counter()
     train(train_cfg)
-    layout.finish(
-        stage, {"steps": steps, "train_time_s": time.perf_counter() - start, "resumed": resume}
-    )
+    layout.finish(stage, {"steps": steps, "train_time_s": time.perf_counter() - start, "resumed": resume})
 
 
 def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
