@@ -1,8 +1,7 @@
 """``lerobot-sirius <command> [--flags]``: one entry point, draccus-style flags per command.
 
-Each command lives in ``lerobot_sirius.commands.<name>`` and exposes ``main(argv) -> int``; modules
-are imported lazily so that ``lerobot-sirius stats`` does not pay for torch or robosuite imports it
-does not need.
+Each command lives in ``lerobot_sirius.commands.<name>`` and exposes ``main(argv) -> int``; only
+the command that runs is imported. Bad data or flags end in one ``error:`` line, never a traceback.
 """
 
 from __future__ import annotations
@@ -12,7 +11,8 @@ import sys
 
 from draccus.utils import ParsingError
 
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.console import setup_console, split_verbose
+from lerobot_sirius.errors import SiriusDataError
 
 COMMANDS: dict[str, str] = {
     "stats": "class counts, P(c), P*(c), w(c) and workload metrics of a dataset",
@@ -28,6 +28,7 @@ COMMANDS: dict[str, str] = {
 
 # Boolean switches that may be given bare (``--json``) as well as draccus-style (``--json=true``).
 BARE_SWITCHES = ("--json", "--resume", "--serve")
+GLOBAL_FLAGS = "  --verbose  show the third-party notes the commands hide, and debug logs"
 
 
 def expand_switches(argv: list[str]) -> list[str]:
@@ -38,7 +39,12 @@ def expand_switches(argv: list[str]) -> list[str]:
 def usage() -> str:
     width = max(map(len, COMMANDS))
     lines = [f"  {name:<{width}}  {text}" for name, text in COMMANDS.items()]
-    return "usage: lerobot-sirius <command> [--flags]\n\ncommands:\n" + "\n".join(lines)
+    return (
+        "usage: lerobot-sirius <command> [--flags]\n\ncommands:\n"
+        + "\n".join(lines)
+        + "\n\nflags of every command:\n"
+        + GLOBAL_FLAGS
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -47,9 +53,11 @@ def main(argv: list[str] | None = None) -> int:
         print(usage())
         return 0
     name, rest = argv[0], expand_switches(argv[1:])
+    rest, verbose = split_verbose(rest)
     if name not in COMMANDS:
         print(f"lerobot-sirius: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
         return 2
+    setup_console(verbose)
     module = importlib.import_module(f"lerobot_sirius.commands.{name}")
     try:
         return int(module.main(rest) or 0)

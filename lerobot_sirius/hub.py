@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,23 +29,17 @@ from huggingface_hub.errors import (
 from lerobot.datasets.lerobot_dataset import CODEBASE_VERSION, LeRobotDataset
 from lerobot.datasets.utils import create_lerobot_dataset_card
 
-from lerobot_sirius.dataset import check_label_features, load_info, read_labels
-from lerobot_sirius.episodes import EpisodeTable
-from lerobot_sirius.labels import DataClass, SiriusDataError
-from lerobot_sirius.workload import workload_by_round
+from lerobot_sirius.data.frames import EpisodeTable
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import check_label_features, load_info, read_labels
+from lerobot_sirius.data.workload import workload_by_round
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.formatting import fmt
 
 PAPER_URL = "https://arxiv.org/abs/2211.08416"
 CARD_TAGS = ["sirius", "human-in-the-loop"]
 POLICY_FILES = ("config.json", "model.safetensors")
 README = "README.md"
-
-
-@dataclass
-class PolicyRef:
-    """``--policy.path`` (a LeRobot ``pretrained_model`` folder) and ``--policy.repo_id``."""
-
-    path: Path | None = None
-    repo_id: str | None = None
 
 
 OFFLINE_MESSAGE = "HF_HUB_OFFLINE is set: unset it (or set HF_HUB_OFFLINE=0) to reach the hub"
@@ -111,8 +104,6 @@ def _share_rows(data_class: np.ndarray) -> list[str]:
     return [f"| {c.name} | {int(counts[c])} | {counts[c] / total:.3f} |" for c in DataClass]
 
 
-def _fmt(value: float | None) -> str:
-    return "-" if value is None else f"{value:.3f}"
 
 
 def sirius_card_description(root: Path) -> str:
@@ -139,8 +130,8 @@ def sirius_card_description(root: Path) -> str:
     ]
     for r, w in workload_by_round(episodes).items():
         lines.append(
-            f"| {r} | {w.episodes} | {_fmt(w.intervention_ratio)} | {_fmt(w.intervention_frequency)} | "
-            f"{_fmt(w.mean_intervention_length)} | {_fmt(w.team_success_rate)} |"
+            f"| {r} | {w.episodes} | {fmt(w.intervention_ratio)} | {fmt(w.intervention_frequency)} | "
+            f"{fmt(w.mean_intervention_length)} | {fmt(w.team_success_rate)} |"
         )
     return "\n".join(lines)
 

@@ -7,12 +7,12 @@ dataset and policy factories, the policy's optimizer and scheduler presets, ``up
 
 - the memory view: only the episodes kept by ``plan_memory`` are sampled (eviction without rewriting
   the dataset); several round datasets are first merged into ``<output_dir>/memory``;
-- the :class:`~lerobot_sirius.sampler.SiriusSampler` draws windows by class weight, and its
+- the :class:`~lerobot_sirius.data.sampler.SiriusSampler` draws windows by class weight, and its
   per-timestep weights reach the policy as ``batch["loss_weight"]`` (masks in ``sampler`` mode,
   w(c) in ``loss`` mode), so ``update_policy`` runs unchanged;
 - every log line carries the class shares of the sampled window starts next to the loss, and is
   also appended to ``<output_dir>/train_log.jsonl``;
-- low-dim policies read windows from columns held in memory (:mod:`lerobot_sirius.window_dataset`).
+- low-dim policies read windows from columns held in memory (:mod:`lerobot_sirius.data.windows`).
 
 Resume restores the step, optimizer, scheduler and RNG state from the last checkpoint and restarts
 the sampler's draw stream at draw ``step * batch_size``, so a resumed run draws the same batches.
@@ -57,17 +57,18 @@ from torch.optim.lr_scheduler import LRScheduler
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
-import lerobot_sirius.policies  # noqa: F401  (registers --policy.type=bc_rnn)
-from lerobot_sirius.configs import DatasetRef
-from lerobot_sirius.dataset import read_labels
-from lerobot_sirius.episodes import EpisodeTable
-from lerobot_sirius.labels import CLASS_LABELS, SiriusDataError
-from lerobot_sirius.memory import MemoryConfig, MemoryPlan, plan_memory
-from lerobot_sirius.memory_dataset import merge_rounds
-from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import LOSS_WEIGHT_KEY
-from lerobot_sirius.sampler import SiriusSampler
-from lerobot_sirius.weighting import WeightingConfig
-from lerobot_sirius.window_dataset import WindowDataset
+from lerobot_sirius.data.frames import EpisodeTable
+from lerobot_sirius.data.keys import LOSS_WEIGHT_KEY
+from lerobot_sirius.data.labels import CLASS_LABELS
+from lerobot_sirius.data.memory import MemoryConfig, MemoryPlan, plan_memory
+from lerobot_sirius.data.memory_store import merge_rounds
+from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.sampler import SiriusSampler
+from lerobot_sirius.data.video import decoding_backend
+from lerobot_sirius.data.weighting import WeightingConfig
+from lerobot_sirius.data.windows import WindowDataset
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.references import DatasetRef, local_repo_id
 
 SIRIUS_CONFIG_NAME = "sirius_train_config.json"
 # One JSON object per log line (step, loss, timings, class shares), for scripts and reports.
@@ -85,6 +86,7 @@ class TrainDatasetConfig:
     roots: list[Path] = field(default_factory=list)
     # Low-dim policies slice windows from columns in memory; false reads them through LeRobotDataset.
     in_memory: bool = True
+    # Video decoder (torchcodec or pyav); default: torchcodec where FFmpeg's libraries load, else pyav.
     video_backend: str | None = None
 
 
@@ -145,13 +147,13 @@ def resolve_dataset(cfg: TrainDatasetConfig, output_dir: Path) -> tuple[Path, st
         merged = output_dir / MEMORY_DIR
         if not merged.exists():
             merge_rounds(list(cfg.roots), merged, cfg.repo_id)
-        return merged, cfg.repo_id or f"local/{output_dir.name}_{MEMORY_DIR}"
+        return merged, cfg.repo_id or local_repo_id(f"{output_dir.name}_{MEMORY_DIR}")
     if cfg.root is None and not cfg.repo_id:
         raise SiriusDataError(
             "give --dataset.root=DIR (or --dataset.roots=[DIR,...] or --dataset.repo_id=ID)"
         )
-    root = DatasetRef(cfg.root, cfg.repo_id).resolve_root()
-    return root, cfg.repo_id or f"local/{root.name}"
+    ref = DatasetRef(cfg.root, cfg.repo_id)
+    return ref.resolve_root(), ref.resolved_repo_id()
 
 
 def lerobot_config(cfg: TrainConfig, policy_cfg: PreTrainedConfig, root: Path, repo_id: str, out: Path):
@@ -161,7 +163,7 @@ def lerobot_config(cfg: TrainConfig, policy_cfg: PreTrainedConfig, root: Path, r
             repo_id=repo_id,
             root=str(root),
             use_imagenet_stats=False,
-            **({"video_backend": cfg.dataset.video_backend} if cfg.dataset.video_backend else {}),
+            video_backend=cfg.dataset.video_backend or decoding_backend(),
         ),
         policy=policy_cfg,
         output_dir=out,

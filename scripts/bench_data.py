@@ -17,15 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_sirius.commands.stats import StatsConfig, compute_stats
-from lerobot_sirius.configs import DatasetRef
-from lerobot_sirius.dataset import read_labels
-from lerobot_sirius.labels import DataClass
-from lerobot_sirius.memory_dataset import merge_rounds
-from lerobot_sirius.sampler import SiriusSampler
-from lerobot_sirius.synthetic import write_dataset
-from lerobot_sirius.tables import format_table
-from lerobot_sirius.weighting import WeightingConfig
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.memory_store import merge_rounds
+from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.sampler import SiriusSampler
+from lerobot_sirius.data.stats import StatsConfig, compute_stats
+from lerobot_sirius.data.weighting import WeightingConfig
+from lerobot_sirius.formatting import format_table
+from lerobot_sirius.references import DatasetRef
+from lerobot_sirius.testing.datasets import write_dataset
 
 TARGETS = {"sampler_setup_s": ("<", 1.0), "draws_per_s": (">", 1_000_000), "stats_s": ("<", 5.0)}
 

@@ -25,7 +25,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_sirius.commands.eval import evaluate
 from lerobot_sirius.envs.robosuite_env import (
     CAMERAS,
     DEFAULT_CONTROL_FREQ,
@@ -33,7 +32,8 @@ from lerobot_sirius.envs.robosuite_env import (
     make_robosuite_env,
     seeded_global_rngs,
 )
-from lerobot_sirius.tables import format_table
+from lerobot_sirius.evaluation import evaluate
+from lerobot_sirius.formatting import format_table
 
 
 def block_rate(step, actions: np.ndarray) -> float:

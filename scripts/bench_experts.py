@@ -21,9 +21,9 @@ import numpy as np
 from tqdm import tqdm
 
 from lerobot_sirius.cli import main as cli_main
-from lerobot_sirius.commands.eval import wilson_interval
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
-from lerobot_sirius.tables import format_table
+from lerobot_sirius.evaluation import wilson_interval
+from lerobot_sirius.formatting import format_table
 from lerobot_sirius.teleop.simulated import SimulatedOperator, SimulatedOperatorConfig
 
 TASKS = ("Lift", "NutAssemblySquare")

@@ -28,11 +28,11 @@ from lerobot.datasets.utils import dataset_to_policy_features
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
+from lerobot_sirius.formatting import format_table
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
 from lerobot_sirius.recording import RecordConfig, record
 from lerobot_sirius.recording.config import DisplayConfig, PolicyRef, RecordDatasetConfig
-from lerobot_sirius.tables import format_table
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 
 CAMERAS = ["agentview", "robot0_eye_in_hand"]

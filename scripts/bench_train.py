@@ -23,11 +23,11 @@ import numpy as np
 import torch
 from lerobot.policies.factory import make_pre_post_processors
 
-from lerobot_sirius.dataset import create_round_dataset, label_frame, save_episode
-from lerobot_sirius.labels import DataClass
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import create_round_dataset, label_frame, save_episode
+from lerobot_sirius.formatting import format_table
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
-from lerobot_sirius.tables import format_table
 from lerobot_sirius.training import TRAIN_LOG_NAME, TrainConfig, TrainDatasetConfig, train
 
 STATE_DIM, ENV_DIM, ACTION_DIM, IMAGE = 9, 14, 7, (84, 84, 3)

@@ -18,14 +18,14 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_sirius.commands.viz import VizConfig, visualize
-from lerobot_sirius.configs import DatasetRef
-from lerobot_sirius.dataset import read_labels
-from lerobot_sirius.labels import DataClass
-from lerobot_sirius.memory_dataset import merge_rounds
-from lerobot_sirius.synthetic import write_dataset
-from lerobot_sirius.tables import format_table
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.memory_store import merge_rounds
+from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.formatting import format_table
+from lerobot_sirius.references import DatasetRef
+from lerobot_sirius.testing.datasets import write_dataset
 from lerobot_sirius.viz.figure import save_timeline_figure
+from lerobot_sirius.viz.session import VizConfig, visualize
 
 
 def episode_classes(length: int, round_index: int, rng: np.random.Generator) -> list[int]:

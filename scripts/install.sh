@@ -1,11 +1,41 @@
 #!/usr/bin/env bash
-# Install lerobot-sirius (editable) with its dev extras into the active Python environment.
+# Install lerobot-sirius (editable) with its dev extras into the active Python environment, and the
+# system libraries it needs where this machine can install them (Debian/Ubuntu with apt, as root):
+#   libosmesa6  headless OpenGL, for camera observations (MUJOCO_GL=osmesa)
+#   ffmpeg      FFmpeg's shared libraries, which torchcodec (LeRobot's default video decoder) loads
+# Without apt or root it installs nothing system-wide and prints one line naming what to install;
+# video decoding then falls back to PyAV, whose wheels bundle FFmpeg (docs/architecture.md, "Video").
 # robosuite 1.5.1 depends on opencv-python while lerobot 0.4.4 depends on opencv-python-headless;
 # both install the same `cv2` package, so we remove the GUI build and reinstall the headless one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+
+missing_system_packages() {
+  local missing=()
+  dpkg -s libosmesa6 >/dev/null 2>&1 || missing+=(libosmesa6)
+  ldconfig -p 2>/dev/null | grep -q 'libavutil\.so' || missing+=(ffmpeg)
+  echo "${missing[@]}"
+}
+
+if command -v dpkg >/dev/null 2>&1; then
+  missing=$(missing_system_packages)
+  if [ -n "$missing" ]; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+      echo "installing system packages: $missing"
+      export DEBIAN_FRONTEND=noninteractive
+      apt-get update -qq >/dev/null
+      # shellcheck disable=SC2086
+      apt-get install -y -qq --no-install-recommends $missing >/dev/null
+    else
+      echo "lerobot-sirius: please install the system packages '$missing' (sudo apt-get install $missing); until then cameras cannot render and videos decode with PyAV"
+    fi
+  fi
+fi
+
 python -m pip install --upgrade "pip>=24" >/dev/null
 python -m pip install -e ".[dev]" "$@"
+# LeRobot's tools discover plugins by distribution name (lerobot_policy_*): see plugin/pyproject.toml.
+python -m pip install --no-deps -e plugin >/dev/null
 if python -m pip show opencv-python >/dev/null 2>&1; then
   python -m pip uninstall -y opencv-python
   headless=$(python -m pip show opencv-python-headless | awk '/^Version:/{print $2}')

@@ -1,13 +1,11 @@
-"""A small multi-round Sirius dataset with one video camera, built through lerobot_sirius.dataset."""
+"""The multi-round scenario that the viz and hub tests share, written with the one fixture builder."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
-from lerobot_sirius.dataset import SUCCESS_FEATURE, create_round_dataset, label_frame, save_episode
-from lerobot_sirius.labels import DataClass
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.testing.datasets import Episode, camera_feature, low_dim_features, write_dataset
 
 D, R, I = DataClass.DEMO, DataClass.ROBOT, DataClass.INTV
 CAMERA = "observation.images.agentview"
@@ -26,58 +24,22 @@ EPISODES: list[tuple[int, list[DataClass], bool]] = [
 ]
 
 
-def features() -> dict[str, dict]:
-    return {
-        "observation.state": {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
-        "action": {"dtype": "float32", "shape": (2,), "names": None},
-        CAMERA: {
-            "dtype": "video",
-            "shape": (IMAGE_SIZE, IMAGE_SIZE, 3),
-            "names": ["height", "width", "channels"],
-        },
-        SUCCESS_FEATURE: {"dtype": "bool", "shape": (1,), "names": None},
-    }
-
-
 def write_camera_rounds(root: Path, repo_id: str = "local/camera_rounds") -> Path:
-    """Write :data:`EPISODES` with a camera whose brightness encodes the frame index."""
-    rng = np.random.default_rng(0)
-    dataset = create_round_dataset(repo_id, root, FPS, features())
-    for round_index, classes, ok in EPISODES:
-        for t, c in enumerate(classes):
-            frame = {
-                "observation.state": rng.standard_normal(3).astype(np.float32),
-                "action": rng.uniform(-1, 1, 2).astype(np.float32),
-                CAMERA: np.full((IMAGE_SIZE, IMAGE_SIZE, 3), 10 * t, dtype=np.uint8),
-                SUCCESS_FEATURE: np.array([ok and t == len(classes) - 1]),
-                "task": "square",
-            }
-            dataset.add_frame(label_frame(frame, c, round_index))
-        save_episode(dataset, PREINTV_FRAMES)
-    dataset.finalize()
-    return root
+    """Write :data:`EPISODES` with a video camera whose brightness encodes the frame index."""
+    features = {**low_dim_features(state_dim=3, action_dim=2), CAMERA: camera_feature(IMAGE_SIZE)}
+    episodes = [Episode(classes, r, ok) for r, classes, ok in EPISODES]
+    return write_dataset(
+        root, episodes, features=features, preintv_frames=PREINTV_FRAMES, fps=FPS, repo_id=repo_id
+    )
 
 
 def write_image_episode(root: Path, frames: int = 5) -> Path:
     """One deployment episode with an image-dtype camera (stored in parquet, not as video)."""
-    feats = {
-        "observation.state": {"dtype": "float32", "shape": (3,), "names": None},
-        "action": {"dtype": "float32", "shape": (2,), "names": None},
-        "observation.images.wrist": {
-            "dtype": "image",
-            "shape": (8, 8, 3),
-            "names": ["height", "width", "channels"],
-        },
+    features = {
+        **low_dim_features(state_dim=3, action_dim=2, success=False),
+        "observation.images.wrist": camera_feature(8, dtype="image"),
     }
-    dataset = create_round_dataset("local/image_episode", root, FPS, feats, use_videos=False)
-    for t in range(frames):
-        frame = {
-            "observation.state": np.zeros(3, dtype=np.float32),
-            "action": np.zeros(2, dtype=np.float32),
-            "observation.images.wrist": np.full((8, 8, 3), 40 * t, dtype=np.uint8),
-            "task": "square",
-        }
-        dataset.add_frame(label_frame(frame, R if t < frames - 2 else I, 1))
-    save_episode(dataset, PREINTV_FRAMES)
-    dataset.finalize()
-    return root
+    classes = [R] * (frames - 2) + [I] * 2
+    return write_dataset(
+        root, [Episode(classes, round=1)], features=features, preintv_frames=PREINTV_FRAMES, fps=FPS
+    )

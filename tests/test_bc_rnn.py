@@ -8,10 +8,10 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import get_policy_class, make_policy_config, make_pre_post_processors
 from torch.distributions import Categorical, Independent, MixtureSameFamily, Normal
 
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.data.keys import LOSS_WEIGHT_KEY
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import (
-    LOSS_WEIGHT_KEY,
     BCRNNPolicy,
     GMMParams,
     ImageEncoder,

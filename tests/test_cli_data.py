@@ -9,8 +9,8 @@ import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.cli import main
-from lerobot_sirius.labels import DataClass
-from lerobot_sirius.synthetic import write_dataset
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.testing.datasets import write_dataset
 
 D, R, I, P = (int(c) for c in DataClass)
 

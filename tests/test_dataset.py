@@ -6,15 +6,16 @@ import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sirius.dataset import (
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import (
     create_round_dataset,
     label_frame,
     read_episodes,
     read_labels,
     save_episode,
 )
-from lerobot_sirius.labels import DataClass, SiriusDataError
-from lerobot_sirius.synthetic import low_dim_features, write_dataset
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.testing.datasets import low_dim_features, write_dataset
 
 D, R, I, P = (int(c) for c in DataClass)
 

@@ -13,7 +13,7 @@ from lerobot_sirius.envs.robosuite_env import (
     dataset_features,
     lerobot_observation,
 )
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError
 
 
 @pytest.fixture(scope="module")

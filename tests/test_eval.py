@@ -9,8 +9,8 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_sirius.cli import main as cli_main
-from lerobot_sirius.commands.eval import evaluate, wilson_interval
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+from lerobot_sirius.evaluation import evaluate, wilson_interval
 from lerobot_sirius.experts import make_expert
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.experts import ExpertStyleConfig, make_expert
 from lerobot_sirius.experts.lift import LiftExpertConfig
-from lerobot_sirius.labels import SiriusDataError
 
 
 def rollout(env, expert, seed: int) -> tuple[bool, np.ndarray]:

@@ -15,7 +15,7 @@ from lerobot.policies.factory import make_pre_post_processors
 from round_datasets import write_camera_rounds
 
 from lerobot_sirius.cli import main as cli
-from lerobot_sirius.dataset import read_labels
+from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
 

@@ -1,13 +1,12 @@
-"""Pre-intervention relabelling and label validation (design.md section 2)."""
+"""Pre-intervention relabelling and label validation (docs/architecture.md, "Data schema and classes")."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lerobot_sirius.labels import (
+from lerobot_sirius.data.labels import (
     DataClass,
-    SiriusDataError,
     from_reference_codes,
     intervention_segments,
     preintv_window,
@@ -15,6 +14,7 @@ from lerobot_sirius.labels import (
     relabel_preintv,
     validate_codes,
 )
+from lerobot_sirius.errors import SiriusDataError
 
 D, R, I, P = (int(c) for c in DataClass)
 

@@ -1,15 +1,16 @@
-"""Episode memory strategies on hand-built episodes (design.md section 4), and the memory dataset."""
+"""Episode memory strategies on hand-built episodes (docs/architecture.md, "Memory"), and memory datasets."""
 
 import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sirius.dataset import read_episodes, read_labels
-from lerobot_sirius.episodes import EpisodeTable, FrameLabels
-from lerobot_sirius.labels import DataClass, SiriusDataError
-from lerobot_sirius.memory import MemoryConfig, plan_memory
-from lerobot_sirius.memory_dataset import materialize, merge_rounds
-from lerobot_sirius.synthetic import write_dataset
+from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.memory import MemoryConfig, plan_memory
+from lerobot_sirius.data.memory_store import materialize, merge_rounds
+from lerobot_sirius.data.round_dataset import read_episodes, read_labels
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.testing.datasets import write_dataset
 
 D, R, I, P = (int(c) for c in DataClass)
 
@@ -128,7 +129,7 @@ def sealed_dataset(root, episodes: list[list[int]], round_index: int):
     """A dataset written the recorder's way: every saved episode sealed into files of its own."""
     from lerobot_sirius.recording.config import RecordDatasetConfig
     from lerobot_sirius.recording.writer import RoundWriter
-    from lerobot_sirius.synthetic import low_dim_features
+    from lerobot_sirius.testing.datasets import low_dim_features
 
     cfg = RecordDatasetConfig(repo_id="local/sealed", root=root, round=round_index, video=False)
     writer = RoundWriter.open(cfg, low_dim_features(), "synthetic", resume=False)

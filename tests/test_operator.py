@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.experts import make_expert
-from lerobot_sirius.labels import SiriusDataError
 from lerobot_sirius.teleop.gated import GatedTeleoperator
 from lerobot_sirius.teleop.simulated import SimulatedOperator, SimulatedOperatorConfig
 

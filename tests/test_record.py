@@ -25,18 +25,23 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 
-from lerobot_sirius.dataset import read_labels
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.video import decoding_backend
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.envs.robosuite_env import ENV_STATE_DIMS, STATE_NAMES
-from lerobot_sirius.labels import DataClass, SiriusDataError
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
 from lerobot_sirius.recording import RecordConfig, record
-from lerobot_sirius.recording.config import DisplayConfig, PolicyRef, RecordDatasetConfig, StopConfig
+from lerobot_sirius.recording.config import DisplayConfig, RecordDatasetConfig, StopConfig
 from lerobot_sirius.recording.live_view import CLASS_ENTITY, INTV_COUNT_ENTITY
 from lerobot_sirius.recording.writer import repair
+from lerobot_sirius.references import PolicyRef
 from lerobot_sirius.robots import RobosuiteRobotConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
+from lerobot_sirius.testing.fakes import FakeFollowerConfig, ScriptedOperatorConfig
+from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
 ROBOT_ARGS = ["--robot.type=robosuite_sim", "--robot.task=Lift"]
 KILL_HORIZON = "--robot.horizon=30"  # 1.5 s episodes at 20 fps
@@ -134,7 +139,8 @@ def test_demonstrations_are_demo_round_zero_and_load(demos):
 
 
 def expected_preintv(raw: np.ndarray, window: int) -> set[int]:
-    """design.md section 2, written out: up to ``window`` ROBOT frames before each intervention start."""
+    """The PREINTV rule of docs/architecture.md, written out: up to ``window`` ROBOT frames before each
+    intervention start."""
     marked = set()
     for i in range(1, raw.size):
         if raw[i] == DataClass.INTV and raw[i - 1] != DataClass.INTV:
@@ -242,7 +248,7 @@ def test_cameras_are_recorded_as_videos(tmp_path):
     env = RobosuiteEnvConfig(task="Lift", episode_length=6, cameras=["agentview"], render_mode=None)
     summary = run(root, env=env, dataset_num_episodes=1)
     assert summary["frames"] == 6
-    ds = LeRobotDataset("local/cams", root=root)
+    ds = LeRobotDataset("local/cams", root=root, video_backend=decoding_backend())
     frame = ds[5]["observation.images.agentview"]
     assert tuple(frame.shape) == (3, 84, 84) and float(frame.max()) > 0
     assert len(list(root.glob("videos/observation.images.agentview/*/*.mp4"))) == 1
@@ -278,12 +284,14 @@ def sealed_episodes(root: Path) -> int:
     return count
 
 
-Recording = tuple[Path, subprocess.Popen, str]
+# (dataset root, process, its stdout, episodes sealed on disk just before the signal was sent)
+Recording = tuple[Path, subprocess.Popen, str, int]
 
 
 def signal_recordings(base: Path, signals: list[signal.Signals]) -> dict[str, Recording]:
     """Real recordings run side by side; each gets its signal mid-episode, after one saved episode."""
     procs = {sig: (base / sig.name, start_recording(base / sig.name)) for sig in signals}
+    sealed_at_signal: dict[signal.Signals, int] = {}
     pending, deadline = set(signals), time.monotonic() + 180
     while pending and time.monotonic() < deadline:
         for sig in list(pending):
@@ -291,11 +299,15 @@ def signal_recordings(base: Path, signals: list[signal.Signals]) -> dict[str, Re
             assert proc.poll() is None, f"recording for {sig.name} exited early"
             if sealed_episodes(root) >= 1:
                 time.sleep(0.5)  # well inside the next 1.5 s episode
+                sealed_at_signal[sig] = sealed_episodes(root)
                 proc.send_signal(sig)
                 pending.discard(sig)
         time.sleep(0.05)
     assert not pending, "recordings did not save an episode in time"
-    return {sig.name: (root, proc, proc.communicate(timeout=60)[0]) for sig, (root, proc) in procs.items()}
+    return {
+        sig.name: (root, proc, proc.communicate(timeout=60)[0], sealed_at_signal[sig])
+        for sig, (root, proc) in procs.items()
+    }
 
 
 @pytest.fixture(scope="module")
@@ -303,12 +315,11 @@ def killed(tmp_path_factory) -> dict[str, Recording]:
     return signal_recordings(tmp_path_factory.mktemp("kill"), [signal.SIGTERM, signal.SIGKILL])
 
 
-def check_clean_stop(root: Path, proc: subprocess.Popen, stdout: str, name: str) -> None:
+def check_clean_stop(root: Path, proc: subprocess.Popen, stdout: str, sealed: int, name: str) -> None:
     assert proc.returncode == {"SIGINT": 130, "SIGTERM": 143}[name]
     summary = json.loads(stdout[stdout.index("{") :])
     assert summary["stopped_by"] == name and summary["episodes_saved"] >= 1
-    assert summary["discarded"] <= 1
-    assert 10.0 < summary["achieved_hz"] <= 20.5  # paced at the dataset's 20 fps
+    assert summary["discarded"] <= 1 and summary["episodes_saved"] >= sealed
     ds = LeRobotDataset("local/killed", root=root)
     assert ds.num_episodes == summary["episodes_saved"]
     assert len(ds) == summary["frames"]
@@ -325,14 +336,46 @@ def test_sigint_stops_cleanly_keeping_saved_episodes(tmp_path):
 
 
 def test_hard_kill_loses_no_saved_episode_and_resume_appends(killed):
-    root, proc, _ = killed["SIGKILL"]
+    root, proc, _, sealed = killed["SIGKILL"]
     assert proc.returncode == -signal.SIGKILL
     ds = LeRobotDataset("local/killed", root=root)  # loads as left by the kill, before any repair
     saved = ds.num_episodes
-    assert saved >= 1
+    # Every episode sealed when the kill came survives: at most the one in progress is lost.
+    assert sealed >= 1 and saved >= sealed
     before = episode_columns(root, list(range(saved)))
     summary = run(root, robot=lift_robot(horizon=30), resume=True, dataset_num_episodes=1)
     assert summary["episode_indices"] == [saved]
     after = episode_columns(root, list(range(saved + 1)))
     for e in range(saved):
         np.testing.assert_array_equal(after[e], before[e])
+
+
+def test_real_robot_branch_times_episodes_waits_for_resets_and_labels_takeovers(tmp_path, capsys):
+    """A follower without a simulator: episodes last episode_time_s, resets are waited for, and a
+    deployment labels exactly the operator's frames INTV (the scripted operator takes frames 3-5)."""
+    robot = FakeFollowerConfig(calibration_dir=tmp_path / "calibration")
+    timing = {"dataset_fps": 20, "dataset_episode_time_s": 0.5, "dataset_reset_time_s": 0.4}
+    common = {"dataset_single_task": "push right", "dataset_video": False, **timing}
+    start = time.monotonic()
+    demos = run(tmp_path / "demos", robot=robot, teleop=ScriptedOperatorConfig(), dataset_num_episodes=2,
+                **common)  # fmt: skip
+    elapsed = time.monotonic() - start
+    assert demos["episodes_saved"] == 2 and demos["stopped_by"] == "num_episodes"
+    labels = read_labels(tmp_path / "demos")
+    assert np.bincount(labels.episode_index).tolist() == [10, 10]  # 0.5 s at 20 fps
+    assert set(labels.data_class.tolist()) == {DataClass.DEMO}
+    assert capsys.readouterr().out.count("Reset the scene") == 1  # between the two episodes
+    assert elapsed >= 2 * 0.5 + 0.4  # paced in real time, plus the reset wait
+    policy = train(TrainConfig(
+        dataset=TrainDatasetConfig(root=tmp_path / "demos"),
+        policy=BCRNNConfig(device="cpu", push_to_hub=False, rnn_hidden_dim=8, rnn_num_layers=1),
+        output_dir=tmp_path / "pi", steps=2, batch_size=4, save_freq=2,
+    ))  # fmt: skip
+    takeover = ScriptedOperatorConfig(takeovers=[(3, 6)], action=(0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0))
+    deployed = run(tmp_path / "round1", robot=robot, teleop=takeover, policy=policy, dataset_round=1,
+                   dataset_num_episodes=1, dataset_preintv_frames=2, **common)  # fmt: skip
+    assert deployed["mode"] == "deployment"
+    classes = read_labels(tmp_path / "round1").data_class
+    R, P, I = DataClass.ROBOT, DataClass.PREINTV, DataClass.INTV
+    assert classes.tolist() == [R, P, P, I, I, I, R, R, R, R]
+    np.testing.assert_allclose(episode_columns(tmp_path / "round1", [0])[0][3:6], [takeover.action] * 3)

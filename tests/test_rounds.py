@@ -12,8 +12,9 @@ import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from PIL import Image
 
-from lerobot_sirius.dataset import read_episodes, read_labels
-from lerobot_sirius.labels import DataClass
+from lerobot_sirius.commands.rounds import parse_args
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
 from lerobot_sirius.rounds.report import RESULT_FIELDS
 
@@ -80,7 +81,35 @@ def test_tiny_run_writes_every_output(finished_run):
         policy = BCRNNPolicy.from_pretrained(
             out / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / "pretrained_model"
         )
-        assert policy.config.type == "bc_rnn"
+        # the sizes of configs/lift_tiny.yaml, and the inputs of the recorded low-dim dataset
+        assert (policy.config.rnn_hidden_dim, policy.config.rnn_num_layers) == (64, 1)
+        assert set(policy.config.input_features) == {"observation.state", "observation.environment_state"}
+
+
+def test_data_from_trains_iwr_from_scratch_on_another_runs_rounds(finished_run, tmp_path):
+    source, _ = finished_run
+    out = tmp_path / "iwr"
+    flags = [f"--data.from={source}", "--method=iwr", "--train.init_from_previous=false", "--rerun=false"]
+    done = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert not (out / "rounds").exists()  # nothing recorded: the source's rounds are reused
+    results = json.loads((out / "results.json").read_text())
+    assert results["method"] == "iwr" and results["data_from"] == str(source)
+    for r in (0, 1, 2):
+        assert len(read_episodes(out / "memory" / f"round_{r:03d}")) == len(
+            read_episodes(source / "memory" / f"round_{r:03d}")
+        )
+    trained = [json.loads((out / "stages" / f"train_policy_{k:03d}.json").read_text()) for k in (1, 2, 3)]
+    assert [t["steps"] for t in trained] == [30, 30, 30]  # every policy from scratch
+    for k in (1, 2, 3):
+        pretrained = out / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / "pretrained_model"
+        saved = json.loads((pretrained / "sirius_train_config.json").read_text())
+        assert saved["weighting"]["scheme"] == "iwr" and saved["policy"]["pretrained_path"] is None
+
+
+@pytest.mark.parametrize(("method", "scheme"), [("sirius", "sirius"), ("iwr", "iwr"), ("bc", "uniform")])
+def test_method_picks_the_weighting_scheme(method, scheme):
+    assert parse_args([f"--config_path={CONFIG}", f"--method={method}"]).weighting.scheme == scheme
 
 
 def test_rerun_of_a_finished_run_redoes_nothing(finished_run):

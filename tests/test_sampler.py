@@ -5,17 +5,19 @@ import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sirius.dataset import read_labels
-from lerobot_sirius.episodes import FrameLabels
-from lerobot_sirius.labels import CLASS_LABELS, DataClass, SiriusDataError
-from lerobot_sirius.sampler import SiriusSampler
-from lerobot_sirius.synthetic import write_dataset
-from lerobot_sirius.weighting import WeightingConfig
+from lerobot_sirius.data.frames import FrameLabels
+from lerobot_sirius.data.labels import CLASS_LABELS, DataClass
+from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.sampler import SiriusSampler
+from lerobot_sirius.data.weighting import WeightingConfig
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.testing.datasets import frame_labels, write_dataset
 
 D, R, I, P = (int(c) for c in DataClass)
 
 
 def synthetic_labels(n_episodes=400, length=100, seed=0) -> FrameLabels:
+    """40 demo episodes, then robot episodes with one intervention and its PREINTV lead-in each."""
     rng = np.random.default_rng(seed)
     classes = []
     for e in range(n_episodes):
@@ -27,15 +29,7 @@ def synthetic_labels(n_episodes=400, length=100, seed=0) -> FrameLabels:
         ep[start : start + rng.integers(5, 20)] = I
         ep[max(0, start - 15) : start] = P
         classes.append(ep)
-    cls = np.concatenate(classes)
-    ep_index = np.repeat(np.arange(n_episodes), length)
-    return FrameLabels(
-        index=np.arange(cls.size),
-        episode_index=ep_index,
-        frame_index=np.tile(np.arange(length), n_episodes),
-        data_class=cls,
-        round=np.where(ep_index < 40, 0, 1),
-    )
+    return frame_labels(classes, rounds=[0 if e < 40 else 1 for e in range(n_episodes)])
 
 
 @pytest.mark.parametrize("scheme", ["sirius", "iwr", "uniform"])

@@ -7,8 +7,8 @@ import pytest
 from lerobot.teleoperators.gamepad.gamepad_utils import InputController
 from lerobot.teleoperators.utils import TeleopEvents
 
-from lerobot_sirius.labels import SiriusDataError
-from lerobot_sirius.teleop.config import GatedTeleopConfig, make_gated_teleoperator, register_teleoperators
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.teleop.config import GatedTeleopConfig, make_gated_teleoperator
 from lerobot_sirius.teleop.gamepad import GamepadGatedTeleop, GamepadGatedTeleopConfig
 from lerobot_sirius.teleop.gated import EpisodeEvent
 from lerobot_sirius.teleop.keyboard import KeyboardGatedTeleop, KeyboardGatedTeleopConfig
@@ -203,6 +203,5 @@ def test_gamepad_bumper_gates_and_buttons_raise_events():
 
 
 def test_teleop_types_are_registered_and_built_by_the_factory():
-    register_teleoperators()
-    assert {"spacemouse", "keyboard", "gamepad"} <= set(GatedTeleopConfig.get_known_choices())
+    assert {"spacemouse", "keyboard", "gamepad", "simulated"} <= set(GatedTeleopConfig.get_known_choices())
     assert isinstance(make_gated_teleoperator(SpaceMouseTeleopConfig()), SpaceMouseTeleop)

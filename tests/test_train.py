@@ -12,17 +12,17 @@ import pytest
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
-from lerobot.scripts import lerobot_train
 from safetensors.torch import load_file
 
 from lerobot_sirius.cli import main
-from lerobot_sirius.dataset import create_round_dataset, label_frame, read_labels, save_episode
-from lerobot_sirius.labels import DataClass
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.weighting import WeightingConfig
+from lerobot_sirius.data.windows import WindowDataset
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
+from lerobot_sirius.testing.datasets import Episode, write_dataset
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
-from lerobot_sirius.weighting import WeightingConfig
-from lerobot_sirius.window_dataset import WindowDataset
 
 STATE, ACTION = 4, 2
 LOW_DIM = {
@@ -35,19 +35,9 @@ COMMON = ["--policy.type=bc_rnn", "--policy.device=cpu", "--policy.push_to_hub=f
 def write_episodes(
     root: Path, episodes: list[tuple[np.ndarray, np.ndarray, list[int]]], features=LOW_DIM
 ) -> Path:
-    """One episode per (states, actions, classes); extra image features get random frames."""
-    dataset = create_round_dataset("local/test", root, 20, features, use_videos=False)
-    rng = np.random.default_rng(0)
-    cameras = [k for k in features if k.startswith("observation.images.")]
-    for states, actions, classes in episodes:
-        for s, a, c in zip(states, actions, classes, strict=True):
-            frame = {"observation.state": s, "action": a, "task": "test"}
-            for cam in cameras:
-                frame[cam] = rng.integers(0, 256, features[cam]["shape"], dtype=np.uint8)
-            dataset.add_frame(label_frame(frame, c, 0))
-        save_episode(dataset)
-    dataset.finalize()
-    return root
+    """One episode per (states, actions, classes)."""
+    specs = [Episode(classes, states=states, actions=actions) for states, actions, classes in episodes]
+    return write_dataset(root, specs, features=features, repo_id="local/test")
 
 
 def load(pretrained: Path):
@@ -217,6 +207,23 @@ def test_weighting_decides_which_action_is_learned(tmp_path, scheme, mode, learn
         assert intv_share < 0.4, intv_share
 
 
+def test_lerobot_dataset_path_trains_the_same_weights_as_the_in_memory_windows(tmp_path, conflicting):
+    def trained(in_memory: bool) -> dict[str, torch.Tensor]:
+        cfg = TrainConfig(
+            dataset=TrainDatasetConfig(root=conflicting, in_memory=in_memory),
+            policy=BCRNNConfig(device="cpu", push_to_hub=False, rnn_hidden_dim=16),
+            output_dir=tmp_path / f"in_memory_{in_memory}",
+            steps=3,
+            batch_size=4,
+            save_freq=3,
+        )
+        return load_file(train(cfg) / "model.safetensors")
+
+    lerobot_path, in_memory = trained(False), trained(True)
+    for key, value in in_memory.items():
+        torch.testing.assert_close(lerobot_path[key], value, msg=key)
+
+
 def test_resume_continues_at_the_saved_step_with_the_same_batches(tmp_path, conflicting):
     root = conflicting  # shared, read-only
     args = [
@@ -241,30 +248,24 @@ def test_resume_continues_at_the_saved_step_with_the_same_batches(tmp_path, conf
         torch.testing.assert_close(resumed[key], value, msg=key)
 
 
-def test_lerobot_train_with_the_plugin_and_fine_tune_its_checkpoint(tmp_path, monkeypatch, conflicting):
-    # lerobot-train's own entry point, in this process (a subprocess would add ~10 s of imports).
+def lerobot_train(*flags: str) -> subprocess.CompletedProcess:
+    """LeRobot's own ``lerobot-train`` in a fresh process, with no plugin flag: discovery must find us."""
+    script = shutil.which("lerobot-train", path=str(Path(sys.executable).parent))
+    assert script, "lerobot-train is not installed next to this Python"
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    return subprocess.run([script, *flags], capture_output=True, text=True, timeout=300, env=env)
+
+
+def test_lerobot_train_finds_the_plugin_and_we_fine_tune_its_checkpoint(tmp_path, conflicting):
     root = conflicting  # shared, read-only
     out = tmp_path / "lerobot"
-    argv = [
-        "lerobot-train",
-        "--policy.type=bc_rnn",
-        "--policy.discover_packages_path=lerobot_sirius",
-        "--policy.device=cpu",
-        "--policy.push_to_hub=false",
-        "--policy.rnn_hidden_dim=16",
-        "--dataset.repo_id=local/test",
-        f"--dataset.root={root}",
-        f"--output_dir={out}",
-        "--steps=2",
-        "--batch_size=4",
-        "--num_workers=0",
-        "--save_freq=2",
-        "--eval_freq=0",
-    ]
-    monkeypatch.setattr(sys, "argv", argv)
-    lerobot_train.main()
+    common = ["--dataset.repo_id=local/test", f"--dataset.root={root}", "--steps=2", "--batch_size=4",
+              "--num_workers=0", "--save_freq=2", "--eval_freq=0"]  # fmt: skip
+    done = lerobot_train("--policy.type=bc_rnn", "--policy.device=cpu", "--policy.push_to_hub=false",
+                         "--policy.rnn_hidden_dim=16", f"--output_dir={out}", *common)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-2000:]
     pretrained = out / "checkpoints" / "last" / "pretrained_model"
-    assert json.loads((pretrained / "config.json").read_text())["type"] == "bc_rnn"
+    assert json.loads((pretrained / "config.json").read_text())["rnn_hidden_dim"] == 16
     tuned = tmp_path / "tuned"
     args = [
         f"--dataset.root={root}",
@@ -323,8 +324,6 @@ def test_round_datasets_merge_into_the_memory_and_evicted_episodes_are_not_sampl
 
 @pytest.mark.slow
 def test_lerobot_train_fine_tunes_a_sirius_checkpoint(tmp_path, conflicting):
-    # With --policy.path, LeRobot 0.4.4 forwards every --policy.* flag as an override of the loaded
-    # config, so the plugin flag goes on another group (any prefix loads it).
     root = conflicting  # shared, read-only
     ours = tmp_path / "ours"
     args = [
@@ -337,11 +336,8 @@ def test_lerobot_train_fine_tunes_a_sirius_checkpoint(tmp_path, conflicting):
         *COMMON,
     ]
     assert main(["train", *args]) == 0
-    lerobot_train = shutil.which("lerobot-train", path=str(Path(sys.executable).parent))
-    cmd = [
-        lerobot_train,
+    done = lerobot_train(
         f"--policy.path={ours / 'checkpoints' / 'last' / 'pretrained_model'}",
-        "--dataset.discover_packages_path=lerobot_sirius",
         "--policy.push_to_hub=false",
         "--dataset.repo_id=local/test",
         f"--dataset.root={root}",
@@ -351,9 +347,8 @@ def test_lerobot_train_fine_tunes_a_sirius_checkpoint(tmp_path, conflicting):
         "--num_workers=0",
         "--save_freq=2",
         "--eval_freq=0",
-    ]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
-    assert result.returncode == 0, result.stderr[-2000:]
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
     assert (
         tmp_path / "lerobot" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
     ).is_file()

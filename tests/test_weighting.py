@@ -1,12 +1,13 @@
-"""Class weights w(c) = P*(c)/P(c) and their edge cases (design.md section 3)."""
+"""Class weights w(c) = P*(c)/P(c) and their edge cases (docs/architecture.md, "Weighting" and "Sampling")."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lerobot_sirius.labels import DataClass, SiriusDataError
-from lerobot_sirius.weighting import WeightingConfig, compute_weights
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.weighting import WeightingConfig, compute_weights
+from lerobot_sirius.errors import SiriusDataError
 
 D, R, I, P = (int(c) for c in DataClass)
 counts_st = st.lists(st.integers(min_value=0, max_value=1000), min_size=4, max_size=4).filter(

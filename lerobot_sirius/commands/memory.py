@@ -7,11 +7,11 @@ from dataclasses import dataclass, field
 
 import draccus
 
-from lerobot_sirius.configs import DatasetRef, OutputRef
-from lerobot_sirius.dataset import read_episodes
-from lerobot_sirius.memory import MemoryConfig, MemoryPlan, plan_memory
-from lerobot_sirius.memory_dataset import materialize
-from lerobot_sirius.tables import format_table
+from lerobot_sirius.data.memory import MemoryConfig, MemoryPlan, plan_memory
+from lerobot_sirius.data.memory_store import materialize
+from lerobot_sirius.data.round_dataset import read_episodes
+from lerobot_sirius.formatting import format_table
+from lerobot_sirius.references import DatasetRef, OutputRef
 
 
 @dataclass

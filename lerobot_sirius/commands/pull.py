@@ -13,9 +13,9 @@ from pathlib import Path
 
 import draccus
 
-from lerobot_sirius.configs import DatasetRef
-from lerobot_sirius.hub import PolicyRef, pull_dataset, pull_policy
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.hub import pull_dataset, pull_policy
+from lerobot_sirius.references import DatasetRef, PolicyRef
 
 
 @dataclass

@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 
 import draccus
 
-from lerobot_sirius.configs import DatasetRef
-from lerobot_sirius.hub import PolicyRef, push_dataset, push_policy
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.hub import push_dataset, push_policy
+from lerobot_sirius.references import DatasetRef, PolicyRef
 
 
 @dataclass

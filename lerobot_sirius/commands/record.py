@@ -15,30 +15,18 @@ episodes are kept).
 
 from __future__ import annotations
 
-import importlib
 import json
 
 import draccus
 
+from lerobot_sirius.plugins import register_lerobot_robots
 from lerobot_sirius.recording import RecordConfig, record
 from lerobot_sirius.recording.loop import SIGNAL_EXIT_CODES
-from lerobot_sirius.teleop.config import register_teleoperators
-
-# Importing these registers their --env.type / --robot.type choices (LeRobot's arms, our simulation).
-REGISTERING_MODULES: tuple[str, ...] = (
-    "lerobot.robots.so_follower",
-    "lerobot.robots.koch_follower",
-    "lerobot.robots.omx_follower",
-    "lerobot_sirius.envs",
-    "lerobot_sirius.robots",
-)
 
 
 def parse_args(argv: list[str]) -> RecordConfig:
     """The ``RecordConfig`` of command-line flags (also used by tests and the rounds command)."""
-    for module in REGISTERING_MODULES:
-        importlib.import_module(module)
-    register_teleoperators()
+    register_lerobot_robots()
     return draccus.parse(config_class=RecordConfig, args=argv)
 
 

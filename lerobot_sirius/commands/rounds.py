@@ -7,19 +7,21 @@ evaluates on the round datasets of another run instead of recording new ones.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import draccus
 
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.rounds.config import RoundsConfig
+from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.pipeline import run_rounds
 from lerobot_sirius.rounds.report import results_table
-from lerobot_sirius.teleop.config import register_teleoperators
 
 CONFIG_PATH_FLAG = "--config_path="
 
 
 def parse_args(argv: list[str]) -> RoundsConfig:
     """``RoundsConfig`` from an optional ``--config_path`` YAML file and flags (``--data.from`` accepted)."""
-    register_teleoperators()
     config_path = None
     args = []
     for arg in argv:
@@ -27,12 +29,38 @@ def parse_args(argv: list[str]) -> RoundsConfig:
             config_path = arg.removeprefix(CONFIG_PATH_FLAG)
         else:
             args.append(arg.replace("--data.from=", "--data.from_dir=", 1))
+    if config_path is not None and not Path(config_path).is_file():
+        raise SiriusDataError(f"--config_path={config_path}: no such file")
     return draccus.parse(config_class=RoundsConfig, config_path=config_path, args=args)
+
+
+def banner(cfg: RoundsConfig) -> str:
+    """What is about to run, where it goes, and roughly how long it takes."""
+    operator = getattr(cfg.teleop, "type", None) or type(cfg.teleop).__name__
+    source = f"deployment data from {cfg.source_dir}" if cfg.source_dir else f"operator {operator}"
+    return "\n".join([
+        f"lerobot-sirius rounds: {cfg.method} on {cfg.env.task}, {cfg.rounds} rounds, {source}",
+        f"  policy {cfg.policy.type}, {cfg.train.steps} training steps per policy, "
+        f"{cfg.eval.n_episodes} evaluation trials per policy",
+        f"  output {cfg.output_dir} (rerun the same command to resume)",
+        f"  expected run time: about {cfg.estimated_minutes():.0f} min on a 2-core CPU",
+    ])  # fmt: skip
+
+
+def closing(cfg: RoundsConfig) -> str:
+    """Where the results are and how to look at them."""
+    layout = RunLayout(Path(cfg.output_dir))
+    lines = [f"results: {layout.results}", f"plots:   {layout.plots}/"]
+    if cfg.rerun:
+        lines.append(f"rerun:   rerun {layout.recording}")
+    return "\n".join(lines)
 
 
 def main(argv: list[str]) -> int:
     cfg = parse_args(argv)
+    print(banner(cfg), flush=True)
     rows = run_rounds(cfg)
-    print(f"\n{cfg.method} on {cfg.env.task}, results in {cfg.output_dir}:\n")
+    print(f"\n{cfg.method} on {cfg.env.task}:\n")
     print(results_table(rows))
+    print("\n" + closing(cfg))
     return 0

@@ -15,7 +15,6 @@ import draccus
 from lerobot.configs import parser
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.constants import PRETRAINED_MODEL_DIR
-from lerobot.utils.utils import init_logging
 
 from lerobot_sirius.training import SIRIUS_CONFIG_NAME, TrainConfig, last_checkpoint, train
 
@@ -38,7 +37,6 @@ def parse_config(argv: list[str]) -> TrainConfig:
 
 
 def main(argv: list[str]) -> int:
-    init_logging()
     cfg = parse_config(argv)
     pretrained = train(cfg)
     logging.info("last checkpoint: %s", pretrained)

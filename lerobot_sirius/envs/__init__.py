@@ -1,8 +1,8 @@
 """Simulated worlds: robosuite tasks as Gymnasium environments, registered with LeRobot and Gymnasium.
 
 Importing this package registers ``--env.type=robosuite`` with LeRobot and the gym ids
-``lerobot_sirius/<task>`` (lazily: robosuite is imported only when an environment is made). For
-``lerobot-eval`` pass ``--env.discover_packages_path=lerobot_sirius.envs`` so that it imports it.
+``lerobot_sirius/<task>`` (lazily: robosuite is imported only when an environment is made).
+``import lerobot_sirius`` imports it (:mod:`lerobot_sirius.plugins`).
 """
 
 import gymnasium as gym

@@ -7,6 +7,7 @@ registered by importing ``lerobot_sirius.envs`` (``package_name``), which ``make
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any, ClassVar
 
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
@@ -24,9 +25,10 @@ from lerobot_sirius.envs.robosuite_env import (
 )
 
 GYM_NAMESPACE = "lerobot_sirius"
+ROBOSUITE = "robosuite"
 
 
-@EnvConfig.register_subclass("robosuite")
+@EnvConfig.register_subclass(ROBOSUITE)
 @dataclass
 class RobosuiteEnvConfig(EnvConfig):
     """A robosuite task; ``episode_length`` defaults to the task's horizon (400 NutAssemblySquare)."""
@@ -73,3 +75,22 @@ class RobosuiteEnvConfig(EnvConfig):
             "control_freq": self.fps,
             "render_mode": self.render_mode,
         }
+
+
+@dataclass
+class SimEnvConfig(EnvConfig):
+    """``--env.*`` of our commands: a LeRobot env choice where ``--env.type`` may be left out.
+
+    It has a registry of its own, holding the simulated envs that have a scripted expert and an
+    operator (``robosuite``), with ``robosuite`` as the default, so ``--env.task=Lift`` and
+    ``--env.type=robosuite --env.task=Lift`` (as ``lerobot-eval`` and ``record`` take it) both parse.
+    """
+
+    _choice_registry: ClassVar[dict[str, Any]] = {}
+
+    @classmethod
+    def default_choice_name(cls) -> str:
+        return ROBOSUITE
+
+
+SimEnvConfig.register_subclass(ROBOSUITE, RobosuiteEnvConfig)

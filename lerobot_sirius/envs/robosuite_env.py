@@ -7,7 +7,7 @@ to LeRobot's gym convention, makes seeded resets reproducible, and reports ``inf
 Raw observations follow LeRobot's gym convention, so that ``lerobot.envs.utils.preprocess_observation``
 and ``lerobot-eval`` understand them: ``agent_pos`` (eef pos, eef quat, gripper qpos),
 ``environment_state`` (robosuite's ``object-state``) and, with cameras, ``pixels/<camera>``.
-``lerobot_observation`` renames them to the dataset names of design.md section 2
+``lerobot_observation`` renames them to the dataset names of docs/architecture.md, "Data schema and classes"
 (``observation.state``, ``observation.environment_state``, ``observation.images.<camera>``), and
 ``RobosuiteEnv.features`` gives the matching LeRobot dataset feature dict.
 
@@ -31,12 +31,12 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.action_space import ACTION_DIM, ACTION_NAMES
+from lerobot_sirius.errors import SiriusDataError
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("PYOPENGL_PLATFORM", os.environ["MUJOCO_GL"])
 
-ACTION_DIM = 7
 STATE_NAMES: tuple[str, ...] = (
     "eef_pos_x",
     "eef_pos_y",
@@ -48,7 +48,6 @@ STATE_NAMES: tuple[str, ...] = (
     "gripper_qpos_left",
     "gripper_qpos_right",
 )
-ACTION_NAMES: tuple[str, ...] = ("dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper")
 CAMERAS: tuple[str, ...] = ("agentview", "robot0_eye_in_hand")
 # Default horizon (control steps) and length of robosuite's ``object-state`` per supported task.
 TASK_HORIZONS: dict[str, int] = {"Lift": 200, "NutAssemblySquare": 400, "ToolHang": 700}

@@ -1,9 +1,14 @@
-"""Scripted experts per task and the ``make_expert`` factory."""
+"""Scripted experts per task and the ``make_expert`` factory (robosuite is imported on first use)."""
 
 from __future__ import annotations
 
-from lerobot_sirius.experts.base import ExpertConfig, ExpertStyleConfig, ScriptedExpert
-from lerobot_sirius.labels import SiriusDataError
+from typing import TYPE_CHECKING
+
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.experts.style import ExpertStyleConfig
+
+if TYPE_CHECKING:
+    from lerobot_sirius.experts.base import ExpertConfig, ScriptedExpert
 
 
 def expert_classes() -> dict[str, type[ScriptedExpert]]:
@@ -23,4 +28,4 @@ def make_expert(task: str, seed: int | None = None, config: ExpertConfig | None 
     return classes[task](config, seed)
 
 
-__all__ = ["ExpertConfig", "ExpertStyleConfig", "ScriptedExpert", "make_expert"]
+__all__ = ["ExpertStyleConfig", "make_expert"]

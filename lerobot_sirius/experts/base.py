@@ -20,6 +20,7 @@ import numpy as np
 import robosuite.utils.transform_utils as T
 
 from lerobot_sirius.envs.robosuite_env import ACTION_DIM, RobosuiteEnv
+from lerobot_sirius.experts.style import EpisodeStyle, ExpertStyleConfig
 
 # OSC_POSE's default action scaling in robosuite: one unit of action moves 5 cm / 0.5 rad per step.
 OSC_POS_SCALE = 0.05
@@ -27,39 +28,6 @@ OSC_ROT_SCALE = 0.5
 GRIPPER_OPEN, GRIPPER_CLOSE = -1.0, 1.0
 # Gripper pointing straight down, fingers closing along the world y axis at yaw 0.
 DOWN = np.diag([1.0, -1.0, -1.0])
-
-
-@dataclass
-class ExpertStyleConfig:
-    """Ranges the per-episode style is drawn from (uniformly); set low == high to fix a value."""
-
-    speed: tuple[float, float] = (0.6, 1.0)  # multiplier on the position gain
-    approach_offset: float = 0.01  # metres: max xy offset of the hover point before descending
-    grasp_offset: float = 0.005  # metres: max shift of the grasp point along the object
-    hover_height: tuple[float, float] = (0.06, 0.12)  # metres above the grasp point
-    action_noise: tuple[float, float] = (0.0, 0.05)  # std of Gaussian noise on arm actions
-
-    def sample(self, rng: np.random.Generator) -> EpisodeStyle:
-        """Draw one episode's style."""
-        angle = rng.uniform(0, 2 * np.pi)
-        return EpisodeStyle(
-            speed=float(rng.uniform(*self.speed)),
-            approach_offset=self.approach_offset * rng.uniform() * np.array([np.cos(angle), np.sin(angle)]),
-            grasp_offset=float(rng.uniform(-self.grasp_offset, self.grasp_offset)),
-            hover_height=float(rng.uniform(*self.hover_height)),
-            action_noise=float(rng.uniform(*self.action_noise)),
-        )
-
-
-@dataclass
-class EpisodeStyle:
-    """One episode's concrete style values."""
-
-    speed: float
-    approach_offset: np.ndarray
-    grasp_offset: float
-    hover_height: float
-    action_noise: float
 
 
 @dataclass

@@ -7,10 +7,10 @@ from pathlib import Path
 
 from lerobot.envs.configs import EnvConfig
 from lerobot.robots.config import RobotConfig
-from lerobot.utils.constants import HF_LEROBOT_HOME
 
-from lerobot_sirius.dataset import DEFAULT_PREINTV_FRAMES
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.data.round_dataset import DEFAULT_PREINTV_FRAMES
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.references import PolicyRef, resolve_root
 from lerobot_sirius.teleop.config import GatedTeleopConfig
 
 
@@ -35,15 +35,7 @@ class RecordDatasetConfig:
     image_writer_threads: int = 4
 
     def resolve_root(self) -> Path:
-        return Path(self.root) if self.root is not None else HF_LEROBOT_HOME / self.repo_id
-
-
-@dataclass
-class PolicyRef:
-    """``--policy.path=DIR``: a policy saved with ``save_pretrained``; without it, demonstrations."""
-
-    path: Path | None = None
-    device: str = "cpu"
+        return resolve_root(self.root, self.repo_id)
 
 
 @dataclass

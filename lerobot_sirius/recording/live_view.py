@@ -19,7 +19,7 @@ import rerun as rr
 from lerobot.utils.constants import ACTION
 from lerobot.utils.visualization_utils import init_rerun
 
-from lerobot_sirius.labels import DataClass
+from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.viz.layout import CLASS_COLORS
 
 SESSION_NAME = "lerobot_sirius_record"

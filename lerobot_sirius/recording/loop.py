@@ -12,10 +12,13 @@ calls it); it returns a summary dict.
 from __future__ import annotations
 
 import logging
+import os
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from lerobot.datasets.utils import build_dataset_frame, combine_feature_dicts, hw_to_dataset_features
@@ -25,13 +28,15 @@ from lerobot.utils.constants import ACTION, OBS_STR
 from lerobot.utils.control_utils import init_keyboard_listener
 from tqdm import tqdm
 
-from lerobot_sirius.dataset import SUCCESS_FEATURE, read_labels
+from lerobot_sirius.data.keys import SUCCESS_FEATURE
+from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
+from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
-from lerobot_sirius.labels import CLASS_LABELS, NUM_CLASSES, DataClass, SiriusDataError
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.policy_loading import LoadedPolicy
 from lerobot_sirius.recording.config import RecordConfig
 from lerobot_sirius.recording.interrupts import InterruptGuard
 from lerobot_sirius.recording.live_view import LiveView
-from lerobot_sirius.recording.policy_runner import PolicyRunner
 from lerobot_sirius.recording.rate import RateKeeper
 from lerobot_sirius.recording.writer import RoundWriter
 from lerobot_sirius.robots.episodic import EpisodicRobot
@@ -140,7 +145,7 @@ class Session:
     cfg: RecordConfig
     robot: Robot
     teleop: GatedTeleoperator
-    policy: PolicyRunner | None
+    policy: LoadedPolicy | None
     writer: RoundWriter
     features: dict[str, dict]
     task: str
@@ -160,7 +165,7 @@ class Session:
             return
         path = Path(self.policy_source())
         if self.policy is None or Path(self.policy.config.pretrained_path) != path:
-            policy = PolicyRunner(path, self.cfg.policy.device)
+            policy = LoadedPolicy(path, self.cfg.policy.device)
             policy.check_features(self.features)
             self.policy = policy
 
@@ -281,6 +286,21 @@ def episode_task(cfg: RecordConfig, robot: Robot) -> str:
     raise SiriusDataError("give --dataset.single_task='...' (what the robot is asked to do)")
 
 
+def session_keys(teleop: GatedTeleoperator) -> tuple[Any, dict[str, bool]]:
+    """LeRobot's keyboard listener (arrows, esc) where the person is at a keyboard and a display exists.
+
+    LeRobot's own headless probe prints a full pynput traceback; without a display we say so in one
+    line instead, and the session is stopped with Ctrl-C.
+    """
+    keys = {"exit_early": False, "rerecord_episode": False, "stop_recording": False}
+    if not teleop.wants_session_keys:
+        return None, keys
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        print("no display (DISPLAY is unset): the arrow and esc keys are off; Ctrl-C stops the session")
+        return None, keys
+    return init_keyboard_listener()
+
+
 def print_bindings(teleop: GatedTeleoperator, keyboard: bool) -> None:
     bindings = {**teleop.bindings(), **(KEYBOARD_BINDINGS if keyboard else {})}
     bindings["Ctrl-C / SIGTERM"] = "stop now (the episode in progress is discarded)"
@@ -364,7 +384,7 @@ def record(cfg: RecordConfig, policy_source: Callable[[], Path] | None = None) -
     ``policy_source`` (deployment only) is asked for the policy folder at every episode start, so a
     long deployment can switch to a newer policy between episodes.
     """
-    policy = PolicyRunner(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
+    policy = LoadedPolicy(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
     robot = make_robot(cfg)
     features = robot_features(robot, cfg.dataset.video)
     if policy is not None:
@@ -380,7 +400,7 @@ def record(cfg: RecordConfig, policy_source: Callable[[], Path] | None = None) -
         check_teleop_actions(teleop, list(features[ACTION]["names"]))
         writer = RoundWriter.open(cfg.dataset, features, robot.name, cfg.resume)
         realtime = cfg.realtime if cfg.realtime is not None else cfg.teleop.type != SIMULATED_TELEOP
-        listener, keys = init_keyboard_listener()
+        listener, keys = session_keys(teleop)
         print_bindings(teleop, keyboard=listener is not None)
         with InterruptGuard() as interrupts:
             session = Session(

@@ -24,15 +24,16 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.datasets.utils import DEFAULT_FEATURES, write_info
 from lerobot.utils.utils import SuppressProgressBars
 
-from lerobot_sirius.dataset import (
-    SUCCESS_FEATURE,
+from lerobot_sirius.data.keys import SUCCESS_FEATURE
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import (
     create_round_dataset,
     label_frame,
     load_info,
     save_episode,
     sirius_features,
 )
-from lerobot_sirius.labels import DataClass, SiriusDataError
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.recording.config import RecordDatasetConfig
 
 EPISODE_META_GLOB = "meta/episodes/*/*.parquet"

@@ -4,9 +4,9 @@ The record loop drives every robot (simulated or real) through ``get_observation
 ``send_action``; this class maps those onto ``RobosuiteEnv.reset``/``step``. Observations are flat
 scalar names (the names of ``observation.state`` and ``observation.environment_state`` in
 ``RobosuiteEnv.features``) plus one ``(H, W, 3)`` image per camera, so LeRobot's
-``build_dataset_frame`` turns them into dataset frames with the design.md schema. It also implements
-``EpisodicRobot`` (seeded resets, reward, success, horizon) and exposes the environment so the
-simulated operator can attach to it.
+``build_dataset_frame`` turns them into dataset frames with the schema of docs/architecture.md. It
+also implements ``EpisodicRobot`` (seeded resets, reward, success, horizon) and exposes the
+environment so the simulated operator can attach to it.
 """
 
 from __future__ import annotations
@@ -21,16 +21,16 @@ from lerobot.robots.config import RobotConfig
 from lerobot.robots.robot import Robot
 from lerobot.utils.constants import ACTION, OBS_IMAGES
 
+from lerobot_sirius.action_space import ACTION_NAMES
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.envs.robosuite_env import (
-    ACTION_NAMES,
     DEFAULT_CONTROL_FREQ,
     DEFAULT_IMAGE_SIZE,
     RobosuiteEnv,
     dataset_features,
     seeded_global_rngs,
 )
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError
 
 
 @RobotConfig.register_subclass("robosuite_sim")

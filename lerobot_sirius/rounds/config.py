@@ -8,13 +8,13 @@ from pathlib import Path
 
 from lerobot.configs.policies import PreTrainedConfig
 
-from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
-from lerobot_sirius.labels import SiriusDataError
-from lerobot_sirius.memory import MemoryConfig
+from lerobot_sirius.data.memory import MemoryConfig
+from lerobot_sirius.data.weighting import Scheme, WeightingConfig
+from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimEnvConfig
+from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.teleop.config import GatedTeleopConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
-from lerobot_sirius.weighting import Scheme, WeightingConfig
 
 
 class Method(StrEnum):
@@ -92,13 +92,26 @@ class DataSourceConfig:
 
 
 @dataclass
+class PaceConfig:
+    """Throughputs the banner's run-time estimate assumes (measured on a 2-core CPU, low-dim, cpu preset).
+
+    Only the estimate uses them; change them to match another machine or an image config.
+    """
+
+    env_steps_per_s: float = 100.0
+    train_steps_per_s: float = 20.0
+    # Frames of an average episode, as a share of the horizon (deployment and evaluation episodes).
+    episode_length_share: float = 0.5
+
+
+@dataclass
 class RoundsConfig:
-    """Warm start plus ``rounds`` rounds of gated deployment and learning (design.md section 1)."""
+    """Warm start plus ``rounds`` rounds of deployment and learning (docs/architecture.md, "Data flow")."""
 
     output_dir: Path = Path("outputs/rounds/quickstart")
     rounds: int = 3
     method: str = Method.SIRIUS.value
-    env: RobosuiteEnvConfig = field(default_factory=RobosuiteEnvConfig)
+    env: SimEnvConfig = field(default_factory=RobosuiteEnvConfig)
     teleop: GatedTeleopConfig = field(default_factory=SimulatedOperatorConfig)
     policy: PreTrainedConfig = field(default_factory=BCRNNConfig)
     warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
@@ -108,6 +121,7 @@ class RoundsConfig:
     train: RoundsTrainConfig = field(default_factory=RoundsTrainConfig)
     eval: RoundsEvalConfig = field(default_factory=RoundsEvalConfig)
     data: DataSourceConfig = field(default_factory=DataSourceConfig)
+    pace: PaceConfig = field(default_factory=PaceConfig)
     # Deploy round r+1 while pi_(r+1) trains (the paper's algorithm); false runs them one after the other.
     parallel: bool = True
     # Episode k of round r resets the world with seed + 10_000 * r + k.
@@ -119,12 +133,20 @@ class RoundsConfig:
     torch_threads: int = 1
 
     def __post_init__(self) -> None:
-        methods = [m.value for m in Method]
-        if self.method not in methods:
-            raise SiriusDataError(f"--method={self.method!r} is not one of {methods}")
+        check_choice(self.method, list(Method), "--method")
         if self.rounds < 0:
             raise SiriusDataError(f"--rounds={self.rounds} must be >= 0")
         self.weighting.scheme = METHOD_SCHEMES[Method(self.method)].value
+
+    def estimated_minutes(self) -> float:
+        """Rough run time: demos, deployment and evaluation episodes, training steps, all at ``pace``."""
+        horizon = float(self.env.episode_length or 0) * self.pace.episode_length_share
+        deployed = self.deployment.num_episodes or self.deployment.max_episodes / 2
+        recorded = 0 if self.data.from_dir else self.warm_start.num_demos + self.rounds * deployed
+        evaluated = (self.rounds + 1) * self.eval.n_episodes / max(1, self.eval.n_workers)
+        env_s = (recorded + evaluated) * horizon / self.pace.env_steps_per_s
+        train_s = (self.rounds + 1) * self.train.steps / self.pace.train_steps_per_s
+        return (env_s + train_s) / 60.0
 
     @property
     def source_dir(self) -> Path | None:

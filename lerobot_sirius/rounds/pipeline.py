@@ -16,10 +16,11 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from lerobot_sirius.configs import DatasetRef
-from lerobot_sirius.dataset import read_episodes, read_labels
-from lerobot_sirius.labels import SiriusDataError
-from lerobot_sirius.memory_dataset import merge_rounds
+from lerobot_sirius.data.memory_store import merge_rounds
+from lerobot_sirius.data.round_dataset import read_episodes, read_labels
+from lerobot_sirius.data.workload import workload
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.references import DatasetRef
 from lerobot_sirius.rounds import stages
 from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
@@ -31,7 +32,7 @@ from lerobot_sirius.rounds.report import (
     write_results,
 )
 from lerobot_sirius.viz.figure import save_timeline_figure
-from lerobot_sirius.workload import workload
+from lerobot_sirius.viz.session import VizConfig, visualize
 
 
 def run_in_parallel(jobs: list[tuple[Callable, tuple]]) -> None:
@@ -136,8 +137,6 @@ def write_reports(
 
 def write_recording(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> Path:
     """A rerun recording of every round's timelines, workload series and rollouts."""
-    from lerobot_sirius.commands.viz import VizConfig, visualize
-
     merged = layout.root / "all_rounds"
     shutil.rmtree(merged, ignore_errors=True)
     merge_rounds([source.round_dataset(r) for r in range(cfg.rounds + 1)], merged)

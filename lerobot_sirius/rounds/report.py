@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from lerobot_sirius.tables import format_table
+from lerobot_sirius.formatting import format_table
 
 
 @dataclass

@@ -16,17 +16,18 @@ from pathlib import Path
 import torch
 from lerobot.configs.policies import PreTrainedConfig
 
-from lerobot_sirius.commands.eval import evaluate
-from lerobot_sirius.dataset import load_info, read_episodes, read_labels
-from lerobot_sirius.labels import SiriusDataError
-from lerobot_sirius.memory import MemoryConfig, plan_memory
-from lerobot_sirius.memory_dataset import materialize, merge_rounds
-from lerobot_sirius.recording.config import PolicyRef, RecordConfig, RecordDatasetConfig, StopConfig
+from lerobot_sirius.data.memory import MemoryConfig
+from lerobot_sirius.data.memory_store import update_memory
+from lerobot_sirius.data.round_dataset import load_info, read_episodes, read_labels
+from lerobot_sirius.data.weighting import compute_weights
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.evaluation import evaluate
+from lerobot_sirius.recording.config import RecordConfig, RecordDatasetConfig, StopConfig
 from lerobot_sirius.recording.loop import record
+from lerobot_sirius.references import PolicyRef, local_repo_id
 from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
-from lerobot_sirius.weighting import compute_weights
 
 ROUND_SEED_STRIDE = 10_000
 
@@ -69,7 +70,7 @@ def record_config(
         teleop=teleop,
         policy=PolicyRef(path=policy, device=cfg.policy.device or "cpu"),
         dataset=RecordDatasetConfig(
-            repo_id=f"local/{cfg.output_dir.name}_round_{r:03d}",
+            repo_id=local_repo_id(f"{cfg.output_dir.name}_round_{r:03d}"),
             root=root,
             num_episodes=episodes,
             round=r,
@@ -163,13 +164,8 @@ def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: Run
     sources = (
         [rounds_root.round_dataset(r)] if r == 0 else [layout.memory(r - 1), rounds_root.round_dataset(r)]
     )
-    merged = out.with_name(out.name + ".merged")
     shutil.rmtree(out, ignore_errors=True)
-    shutil.rmtree(merged, ignore_errors=True)
-    merge_rounds(sources, merged)
-    plan = plan_memory(read_episodes(merged), cfg.memory)
-    materialize(merged, plan, out)
-    shutil.rmtree(merged)
+    plan = update_memory(sources, out, cfg.memory)
     labels = read_labels(out)
     weights = compute_weights(labels.data_class, cfg.weighting)
     layout.finish(
@@ -205,7 +201,7 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
     steps = cfg.train.finetune_steps if finetune and cfg.train.finetune_steps else cfg.train.steps
     train_cfg = TrainConfig(
         dataset=TrainDatasetConfig(
-            root=layout.memory(k - 1), repo_id=f"local/{cfg.output_dir.name}_memory_{k - 1:03d}"
+            root=layout.memory(k - 1), repo_id=local_repo_id(f"{cfg.output_dir.name}_memory_{k - 1:03d}")
         ),
         policy=None if resume else policy_config(cfg, layout, k),
         weighting=cfg.weighting,

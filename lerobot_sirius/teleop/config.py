@@ -15,30 +15,12 @@ from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_sirius.teleop.gated import GatedTeleoperator
 
-# Modules that register a --teleop.type choice when imported.
-TELEOP_MODULES: tuple[str, ...] = (
-    "lerobot_sirius.teleop.spacemouse",
-    "lerobot_sirius.teleop.keyboard",
-    "lerobot_sirius.teleop.gamepad",
-)
-# Gated teleoperators whose configs register with LeRobot's TeleoperatorConfig: (module, choice name).
-LEROBOT_REGISTERED: tuple[tuple[str, str], ...] = (("lerobot_sirius.teleop.simulated", "simulated"),)
-
 
 @dataclass(kw_only=True)
 class GatedTeleopConfig(TeleoperatorConfig):
     """Base of every gated teleoperator config (its own draccus choice registry)."""
 
     _choice_registry: ClassVar[dict[str, Any]] = {}
-
-
-def register_teleoperators() -> None:
-    """Import the modules that define the ``--teleop.type`` choices, so draccus can parse them."""
-    for module in TELEOP_MODULES:
-        importlib.import_module(module)
-    for module, name in LEROBOT_REGISTERED:
-        importlib.import_module(module)
-        GatedTeleopConfig.register_subclass(name, TeleoperatorConfig.get_choice_class(name))
 
 
 def make_gated_teleoperator(config: GatedTeleopConfig) -> GatedTeleoperator:

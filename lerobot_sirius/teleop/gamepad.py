@@ -13,10 +13,10 @@ import numpy as np
 from lerobot.teleoperators.gamepad.gamepad_utils import GamepadController, InputController
 from lerobot.teleoperators.utils import TeleopEvents
 
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.action_space import ACTION_NAMES, GRIPPER_CLOSED, GRIPPER_OPEN
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.teleop.config import GatedTeleopConfig
-from lerobot_sirius.teleop.gated import ACTION_NAMES, EpisodeEvent, GatedTeleoperator, OperatorCommand
-from lerobot_sirius.teleop.spacemouse import GRIPPER_CLOSED, GRIPPER_OPEN
+from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
 
 END_STATUS_EVENTS: dict[TeleopEvents, EpisodeEvent] = {
     TeleopEvents.SUCCESS: EpisodeEvent.SUCCESS,

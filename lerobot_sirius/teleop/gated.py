@@ -16,6 +16,8 @@ from enum import StrEnum
 import numpy as np
 from lerobot.teleoperators.teleoperator import Teleoperator
 
+from lerobot_sirius.action_space import ACTION_NAMES
+
 
 class EpisodeEvent(StrEnum):
     """Operator requests the record loop acts on after the current step."""
@@ -32,10 +34,6 @@ class OperatorCommand:
 
     active: bool
     action: np.ndarray | None = None
-
-
-# Actions of the gated devices: an end-effector pose delta and a gripper command (robosuite's OSC_POSE).
-ACTION_NAMES: tuple[str, ...] = ("dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper")
 
 
 class GatedTeleoperator(Teleoperator, abc.ABC):
@@ -77,6 +75,12 @@ class GatedTeleoperator(Teleoperator, abc.ABC):
     def episode_events(self) -> set[EpisodeEvent]:
         """Events raised since the last call (default: none)."""
         return set()
+
+    @property
+    def wants_session_keys(self) -> bool:
+        """Whether the person sits at a keyboard, so the record loop listens for LeRobot's session keys
+        (arrows, esc). Devices with their own episode buttons and the simulated operator don't."""
+        return False
 
     def bindings(self) -> dict[str, str]:
         """Human-readable controls, printed by the record loop at start (default: none)."""

@@ -10,12 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from lerobot.teleoperators.keyboard import KeyboardTeleop, KeyboardTeleopConfig
 
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.action_space import ACTION_NAMES, GRIPPER_CLOSED, GRIPPER_OPEN
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.teleop.config import GatedTeleopConfig
-from lerobot_sirius.teleop.gated import ACTION_NAMES, EpisodeEvent, GatedTeleoperator, OperatorCommand
-from lerobot_sirius.teleop.spacemouse import GRIPPER_CLOSED, GRIPPER_OPEN
+from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
 
 # key -> (action dimension, direction)
 DEFAULT_MOTION_KEYS: dict[str, tuple[int, int]] = {
@@ -46,6 +45,8 @@ class KeyboardGatedTeleop(GatedTeleoperator):
     def __init__(self, config: KeyboardGatedTeleopConfig):
         super().__init__(config)
         self.config = config
+        from lerobot.teleoperators.keyboard import KeyboardTeleop, KeyboardTeleopConfig  # imports pynput
+
         self.keys = KeyboardTeleop(KeyboardTeleopConfig(id=config.id, calibration_dir=config.calibration_dir))
         self.held: set[str] = set()
         self._active = False
@@ -115,6 +116,10 @@ class KeyboardGatedTeleop(GatedTeleoperator):
     def episode_events(self) -> set[EpisodeEvent]:
         events, self._events = self._events, set()
         return events
+
+    @property
+    def wants_session_keys(self) -> bool:
+        return True
 
     def bindings(self) -> dict[str, str]:
         cfg = self.config

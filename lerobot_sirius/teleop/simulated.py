@@ -21,9 +21,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from lerobot.teleoperators.config import TeleoperatorConfig
 
-from lerobot_sirius.envs.robosuite_env import ACTION_NAMES, RobosuiteEnv
+from lerobot_sirius.action_space import ACTION_NAMES
+from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.experts import ExpertStyleConfig, make_expert
-from lerobot_sirius.labels import SiriusDataError
 from lerobot_sirius.teleop.gated import GatedTeleoperator, OperatorCommand
 
 

@@ -15,14 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.action_space import ACTION_NAMES, GRIPPER_CLOSED, GRIPPER_OPEN
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.teleop.config import GatedTeleopConfig
-from lerobot_sirius.teleop.gated import ACTION_NAMES, EpisodeEvent, GatedTeleoperator, OperatorCommand
+from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
 from lerobot_sirius.teleop.spacemouse_hid import SPACEMOUSE_VENDOR_IDS, SpaceMouseState
 
 GRIPPER_BUTTON = 0
 EPISODE_BUTTON = 1
-GRIPPER_OPEN, GRIPPER_CLOSED = -1.0, 1.0
 UDEV_RULE = 'SUBSYSTEM=="hidraw", ATTRS{idVendor}=="256f", MODE="0666"'
 MAX_REPORTS_PER_STEP = 64
 REPORT_SIZE = 13

@@ -14,8 +14,9 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 
-from lerobot_sirius.episodes import EpisodeTable, FrameLabels
-from lerobot_sirius.labels import DataClass, SiriusDataError
+from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.viz.layout import CLASS_COLORS, TimelineLayout, class_runs, episode_rows
 
 

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lerobot_sirius.episodes import EpisodeTable, FrameLabels
-from lerobot_sirius.labels import DataClass
+from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
+from lerobot_sirius.data.labels import DataClass
 
 CLASS_COLORS: dict[DataClass, tuple[int, int, int]] = {
     DataClass.DEMO: (66, 133, 244),

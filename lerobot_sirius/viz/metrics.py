@@ -1,4 +1,5 @@
-"""Workload metrics per round in rerun (design.md section 6, computed by ``lerobot_sirius.workload``).
+"""Workload metrics per round in rerun (docs/architecture.md, "Workload";
+computed by ``lerobot_sirius.data.workload``).
 
 Each metric is logged under ``metrics/<name>`` as a scalar series on the ``round`` timeline (for
 plotting against rounds) and, when at least two rounds have it, as a static bar chart over the rounds,
@@ -11,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from lerobot_sirius.episodes import EpisodeTable
-from lerobot_sirius.workload import workload_by_round
+from lerobot_sirius.data.frames import EpisodeTable
+from lerobot_sirius.data.workload import workload_by_round
 
 METRICS_ENTITY = "metrics"
 ROUND_TIMELINE = "round"

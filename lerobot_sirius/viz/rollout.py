@@ -13,17 +13,16 @@ are logged as the PNG bytes stored in the parquet files.
 from __future__ import annotations
 
 import itertools
-from pathlib import Path
 
 import numpy as np
-import pyarrow as pa
-import pyarrow.parquet as pq
 import rerun as rr
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 from lerobot.datasets.utils import DEFAULT_FEATURES
 from tqdm import tqdm
 
-from lerobot_sirius.labels import CLASS_FEATURE, ROUND_FEATURE, DataClass
+from lerobot_sirius.data.keys import CLASS_FEATURE, ROUND_FEATURE
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import read_columns
 
 ROLLOUT_ENTITY = "rollout"
 VIDEOS_ENTITY = "videos"
@@ -55,29 +54,6 @@ def series_features(meta: LeRobotDatasetMetadata) -> list[str]:
 def image_features(meta: LeRobotDatasetMetadata) -> list[str]:
     """Cameras stored as images in the parquet files (not as videos)."""
     return [k for k in meta.camera_keys if k not in meta.video_keys]
-
-
-def _numpy(column: pa.ChunkedArray) -> np.ndarray:
-    """A scalar column as 1-D, a fixed-size list column as 2-D (frames x width)."""
-    array = column.combine_chunks()
-    if pa.types.is_fixed_size_list(array.type) or pa.types.is_list(array.type):
-        return array.flatten().to_numpy(zero_copy_only=False).reshape(len(array), -1)
-    return array.to_numpy(zero_copy_only=False)
-
-
-def read_frames(root: Path, columns: list[str], episodes: list[int]) -> dict[str, np.ndarray | list]:
-    """The given columns of the frames of ``episodes``, sorted by ``index``; image columns as PNG bytes."""
-    paths = sorted((root / "data").glob("*/*.parquet"))
-    table = pq.ParquetDataset(paths, filters=[("episode_index", "in", episodes)]).read(columns=columns)
-    table = table.sort_by("index")
-    frames: dict[str, np.ndarray | list] = {}
-    for name in columns:
-        column = table.column(name)
-        if pa.types.is_struct(column.type):
-            frames[name] = column.combine_chunks().field("bytes").to_pylist()
-        else:
-            frames[name] = _numpy(column)
-    return frames
 
 
 def _log_series_styles(rec: rr.RecordingStream, meta: LeRobotDatasetMetadata, keys: list[str]) -> None:
@@ -117,7 +93,7 @@ def _log_video_frames(
 def log_rollout(rec: rr.RecordingStream, meta: LeRobotDatasetMetadata, episodes: list[int]) -> int:
     """Log every frame of the given episodes of the dataset described by ``meta``; returns the frame count."""
     keys, images = series_features(meta), image_features(meta)
-    cols = read_frames(
+    cols = read_columns(
         meta.root, ["index", "episode_index", FRAME_TIMELINE, CLASS_FEATURE, *keys, *images], episodes
     )
     episode_of = cols["episode_index"]

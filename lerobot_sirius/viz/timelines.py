@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from lerobot_sirius.episodes import EpisodeTable, FrameLabels
-from lerobot_sirius.labels import DataClass
+from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
+from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.viz.layout import CLASS_COLORS, TimelineLayout, class_runs, episode_rows
 
 TIMELINES_ENTITY = "timelines"

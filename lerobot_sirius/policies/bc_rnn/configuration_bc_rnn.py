@@ -1,4 +1,4 @@
-"""Configuration of the ``bc_rnn`` policy (design.md section 5).
+"""Configuration of the ``bc_rnn`` policy (docs/architecture.md, "Policies").
 
 Sizes come from a preset chosen by ``--policy.preset``: ``paper`` keeps the Sirius paper's sizes,
 ``cpu`` shrinks the LSTM and the image features so that tests and quick runs fit a laptop CPU. Any size
@@ -14,7 +14,7 @@ from lerobot.configs.types import FeatureType, NormalizationMode
 from lerobot.optim.optimizers import AdamConfig
 from lerobot.utils.constants import ACTION
 
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError, check_choice
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,7 @@ class BCRNNSizes:
 PRESETS: dict[str, BCRNNSizes] = {
     # The paper: LSTM 2 x 1000, per camera ResNet-18 + spatial softmax (32 keypoints) + linear to 64.
     "paper": BCRNNSizes(rnn_num_layers=2, rnn_hidden_dim=1000, image_keypoints=32, image_feature_dim=64),
-    # About 8x cheaper per step on a CPU (design.md section 5), same structure.
+    # About 8x cheaper per step on a CPU (docs/architecture.md, "Policies"), same structure.
     "cpu": BCRNNSizes(rnn_num_layers=2, rnn_hidden_dim=400, image_keypoints=16, image_feature_dim=32),
 }
 
@@ -43,28 +43,38 @@ class BCRNNConfig(PreTrainedConfig):
     Inputs are ``observation.state``, optionally ``observation.environment_state``, and any number of
     cameras ``observation.images.*`` (each with its own ResNet-18 trunk, random init). Actions are
     normalised to [-1, 1] (MIN_MAX), the range of the tanh-bounded mixture means.
+
+    Args:
+        preset: model sizes, ``cpu`` (LSTM 2 x 400, 16 keypoints, image features 32) or ``paper``
+            (LSTM 2 x 1000, 32 keypoints, image features 64). A size given explicitly overrides it.
+        seq_length: training window length, and the run-time restart period of the LSTM state.
+        rnn_num_layers: LSTM layers (cpu 2, paper 2; unset takes the preset's).
+        rnn_hidden_dim: LSTM width (cpu 400, paper 1000; unset takes the preset's).
+        image_keypoints: spatial-softmax keypoints per camera (cpu 16, paper 32).
+        image_feature_dim: features per camera after the linear layer (cpu 32, paper 64).
+        gmm_num_modes: mixture components of the action head.
+        gmm_min_std: floor of every component's standard deviation.
+        stochastic_sampling: at run time, sample the full mixture; false draws a mode by its weight
+            and returns its mean with std ``gmm_min_std`` (the paper's low-noise evaluation).
+        reset_hidden_every_seq: at run time, restart the LSTM state every ``seq_length`` steps, since
+            training only sees windows of that length from a zero state (robomimic's rollouts do too).
+        crop_ratio: random crop to this fraction of height and width in training, centre crop at run
+            time.
+        optimizer_lr: Adam learning rate (the paper: 1e-4, constant).
+        optimizer_weight_decay: Adam weight decay.
+        optimizer_grad_clip_norm: gradient clipping norm.
     """
 
     preset: str = "cpu"
     seq_length: int = 10
-
-    # Sizes; None takes the preset's value.
     rnn_num_layers: int | None = None
     rnn_hidden_dim: int | None = None
     image_keypoints: int | None = None
     image_feature_dim: int | None = None
-
-    # GMM head.
     gmm_num_modes: int = 5
     gmm_min_std: float = 1e-4
-    # Run time: False draws a mode by its weight and returns its mean with std gmm_min_std (the paper's
-    # low-noise evaluation); True samples the full mixture.
     stochastic_sampling: bool = False
-    # Run time: re-initialise the LSTM state every seq_length steps, since training only ever sees
-    # sequences of that length starting from a zero state (robomimic's BC-RNN rollouts do the same).
     reset_hidden_every_seq: bool = True
-
-    # Images: random crop to this fraction of height and width in training, centre crop at run time.
     crop_ratio: float = 0.9
 
     normalization_mapping: dict[str, NormalizationMode] = field(
@@ -76,15 +86,13 @@ class BCRNNConfig(PreTrainedConfig):
         }
     )
 
-    # Training presets (the paper: Adam, lr 1e-4, batch 16, constant learning rate).
     optimizer_lr: float = 1e-4
     optimizer_weight_decay: float = 0.0
     optimizer_grad_clip_norm: float = 10.0
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.preset not in PRESETS:
-            raise SiriusDataError(f"--policy.preset={self.preset!r} is not one of {sorted(PRESETS)}")
+        check_choice(self.preset, sorted(PRESETS), "--policy.preset")
         sizes = PRESETS[self.preset]
         for f in fields(BCRNNSizes):
             if getattr(self, f.name) is None:

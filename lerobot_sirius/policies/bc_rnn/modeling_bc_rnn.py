@@ -16,14 +16,13 @@ import torch.nn.functional as F
 import torchvision
 from lerobot.policies.diffusion.modeling_diffusion import SpatialSoftmax
 from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.utils.constants import ACTION
 from torch import Tensor, nn
 
+from lerobot_sirius.data.keys import LOSS_WEIGHT_KEY
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 
-ACTION_KEY = "action"
-ACTION_PAD_KEY = "action_is_pad"
-# Optional (B, T) per-timestep loss weights added to a batch after preprocessing (Sirius weighting).
-LOSS_WEIGHT_KEY = "loss_weight"
+ACTION_PAD_KEY = f"{ACTION}_is_pad"
 LOG_2PI = math.log(2.0 * math.pi)
 
 
@@ -178,7 +177,7 @@ class BCRNNPolicy(PreTrainedPolicy):
         by the number of unpadded steps, so that loss weights with mean 1 keep the loss scale.
         """
         params, _ = self.mixture(batch)
-        nll = -gmm_log_prob(params, batch[ACTION_KEY])
+        nll = -gmm_log_prob(params, batch[ACTION])
         valid = torch.ones_like(nll)
         if ACTION_PAD_KEY in batch:
             valid = (~batch[ACTION_PAD_KEY]).to(nll.dtype)
@@ -192,22 +191,35 @@ class BCRNNPolicy(PreTrainedPolicy):
             raise ValueError(f"reduction must be 'mean' or 'none', got {reduction!r}")
         return losses.sum() / count, info
 
-    @torch.no_grad()
-    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """The action for the current step, (B, 1, A); advances the carried LSTM state by one step."""
-        every = self.config.seq_length if self.config.reset_hidden_every_seq else 0
-        if every and self._steps % every == 0:
-            self._hidden = None
+    def _step_params(self, batch: dict[str, Tensor], hidden: tuple[Tensor, Tensor] | None):
+        """Mixture parameters for one step of (B, ...) inputs from ``hidden``, and the next LSTM state."""
         step = {key: batch[key].unsqueeze(1) for key in (*self.low_dim_keys, *self.image_keys)}
-        params, self._hidden = self.mixture(step, self._hidden)
-        self._steps += 1
+        params, hidden = self.mixture(step, hidden)
         if not self.config.stochastic_sampling:
             params = GMMParams(
                 params.logits, params.means, torch.full_like(params.stds, self.config.gmm_min_std)
             )
+        return params, hidden
+
+    def _hidden_for_next_step(self) -> tuple[Tensor, Tensor] | None:
+        """The carried LSTM state, or None where robomimic's rollouts restart it (every ``seq_length``)."""
+        every = self.config.seq_length if self.config.reset_hidden_every_seq else 0
+        return None if every and self._steps % every == 0 else self._hidden
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
+        """The action for the current step, (B, 1, A), from the carried LSTM state; the state is unchanged.
+
+        Only ``select_action`` advances the state, so callers that peek at a chunk (LeRobot's async
+        inference, for one) do not move the policy's memory of the episode.
+        """
+        params, _ = self._step_params(batch, self._hidden_for_next_step())
         return gmm_sample(params)
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """The action (B, A) for the current observation, carrying the LSTM state across calls."""
-        return self.predict_action_chunk(batch)[:, 0]
+        """The action (B, A) for the current observation; advances the carried LSTM state by one step."""
+        self.eval()
+        params, self._hidden = self._step_params(batch, self._hidden_for_next_step())
+        self._steps += 1
+        return gmm_sample(params)[:, 0]

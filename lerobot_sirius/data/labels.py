@@ -1,4 +1,6 @@
-"""Data classes of Sirius frames and the pre-intervention relabelling (design.md section 2).
+"""Data classes of Sirius frames and the PREINTV relabelling.
+
+The rules are in docs/architecture.md, "Data schema and classes".
 
 Every frame of a Sirius dataset carries a ``class`` code saying who acted:
 a warm-start demonstration, the robot policy, a human intervention, or a robot
@@ -13,12 +15,8 @@ from enum import IntEnum
 
 import numpy as np
 
-CLASS_FEATURE = "class"
-ROUND_FEATURE = "round"
-
-
-class SiriusDataError(ValueError):
-    """Bad Sirius data or configuration; the message names the file, feature or flag at fault."""
+from lerobot_sirius.data.keys import CLASS_FEATURE
+from lerobot_sirius.errors import SiriusDataError
 
 
 class DataClass(IntEnum):

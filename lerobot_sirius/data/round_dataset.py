@@ -12,20 +12,15 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sirius.episodes import EpisodeTable, FrameLabels
-from lerobot_sirius.labels import (
-    CLASS_FEATURE,
-    ROUND_FEATURE,
-    DataClass,
-    SiriusDataError,
-    relabel_preintv,
-    validate_codes,
-)
+from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
+from lerobot_sirius.data.keys import CLASS_FEATURE, ROUND_FEATURE, SUCCESS_FEATURE
+from lerobot_sirius.data.labels import DataClass, relabel_preintv, validate_codes
+from lerobot_sirius.errors import SiriusDataError
 
-SUCCESS_FEATURE = "next.success"
 LABEL_FEATURES: dict[str, dict] = {
     CLASS_FEATURE: {"dtype": "int64", "shape": (1,), "names": None},
     ROUND_FEATURE: {"dtype": "int64", "shape": (1,), "names": None},
@@ -76,7 +71,9 @@ def label_frame(frame: dict, data_class: DataClass | int, round_index: int) -> d
 def save_episode(
     dataset: LeRobotDataset, preintv_frames: int = DEFAULT_PREINTV_FRAMES, parallel_encoding: bool = True
 ) -> None:
-    """Relabel PREINTV in the buffered episode (design.md section 2), then save it with LeRobot.
+    """Relabel PREINTV in the buffered episode, then save it with LeRobot.
+
+    The PREINTV rule is in docs/architecture.md, "Data schema and classes".
 
     ``parallel_encoding`` is LeRobot's: encode each camera's video in its own worker process.
     """
@@ -113,21 +110,47 @@ def check_label_features(info: dict, source: str | Path) -> None:
             )
 
 
+def _column_values(column: pa.ChunkedArray) -> np.ndarray | list:
+    """A scalar column as 1-D, a list column as 2-D (frames x width), an image column as PNG bytes."""
+    array = column.combine_chunks()
+    if pa.types.is_struct(array.type):
+        return array.field("bytes").to_pylist()
+    if pa.types.is_fixed_size_list(array.type) or pa.types.is_list(array.type):
+        return array.flatten().to_numpy(zero_copy_only=False).reshape(len(array), -1)
+    return array.to_numpy(zero_copy_only=False)
+
+
+def read_columns(
+    root: str | Path, columns: list[str], episodes: list[int] | None = None
+) -> dict[str, np.ndarray | list]:
+    """The given columns of every frame (or of ``episodes``' frames), sorted by ``index``.
+
+    The one reader of a dataset's parquet files: it reads only the named columns, never frames or
+    videos, so labels and low-dim windows of millions of frames load in a fraction of a second.
+    """
+    root = Path(root)
+    paths = sorted((root / "data").glob("*/*.parquet"))
+    if not paths:
+        raise SiriusDataError(f"{root}: dataset has no data files (was it finalized?)")
+    wanted = list(dict.fromkeys(["index", *columns]))
+    filters = None if episodes is None else [("episode_index", "in", list(episodes))]
+    try:
+        table = pq.ParquetDataset(paths, filters=filters).read(columns=wanted).sort_by("index")
+    except (pa.ArrowInvalid, OSError) as err:
+        raise SiriusDataError(f"{root}: cannot read its parquet files ({err})") from err
+    return {name: _column_values(table.column(name)) for name in wanted}
+
+
 def read_labels(root: str | Path) -> FrameLabels:
     """Label columns of every frame of the dataset at ``root``, read from its parquet files only."""
     root = Path(root)
     info = load_info(root)
     check_label_features(info, root)
-    paths = sorted((root / "data").glob("*/*.parquet"))
-    if not paths:
-        raise SiriusDataError(f"{root}: dataset has no data files (was it finalized?)")
     wanted = ["index", "episode_index", "frame_index", CLASS_FEATURE]
     optional = [c for c in (ROUND_FEATURE, SUCCESS_FEATURE) if c in info["features"]]
-    table = pq.ParquetDataset(paths).read(columns=wanted + optional)
-    cols = {name: table.column(name).to_numpy() for name in table.column_names}
-    order = np.argsort(cols["index"], kind="stable")
-    cols = {name: values[order] for name, values in cols.items()}
-    n = order.size
+    cols = read_columns(root, wanted + optional)
+    cols = {name: np.asarray(values).reshape(len(values), -1)[:, 0] for name, values in cols.items()}
+    n = cols["index"].size
     return FrameLabels(
         index=cols["index"].astype(np.int64),
         episode_index=cols["episode_index"].astype(np.int64),

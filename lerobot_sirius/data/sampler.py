@@ -1,4 +1,4 @@
-"""Weighted sampling of training windows by data class (design.md section 3).
+"""Weighted sampling of training windows by data class (docs/architecture.md, "Weighting" and "Sampling").
 
 A sampling unit is the window of ``seq_length`` frames that starts at a frame (windows running past
 the episode end are padded, as LeRobot's ``*_is_pad`` masks do), so there is one unit per frame of the
@@ -25,9 +25,10 @@ import numpy as np
 import torch
 from torch.utils.data import Sampler
 
-from lerobot_sirius.episodes import FrameLabels
-from lerobot_sirius.labels import CLASS_LABELS, NUM_CLASSES, SiriusDataError
-from lerobot_sirius.weighting import ClassWeights, Mode, WeightingConfig, compute_weights
+from lerobot_sirius.data.frames import FrameLabels
+from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES
+from lerobot_sirius.data.weighting import ClassWeights, Mode, WeightingConfig, compute_weights
+from lerobot_sirius.errors import SiriusDataError
 
 
 class SiriusSampler(Sampler[int]):

@@ -1,4 +1,4 @@
-"""Plain-text tables for command output (aligned columns, no dependencies)."""
+"""How numbers and tables look in command output and reports (aligned plain text, no dependencies)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Fixed-size episode memory: which episodes stay when the memory exceeds its capacity (design.md 4).
+"""Fixed-size episode memory: which episodes stay at a capacity (docs/architecture.md, "Memory").
 
 Capacity counts episodes. Warm-start demonstrations are protected by default (kept, but counted).
 Strategies are named for what they evict first:
@@ -20,8 +20,8 @@ from enum import StrEnum
 
 import numpy as np
 
-from lerobot_sirius.episodes import EpisodeTable
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.data.frames import EpisodeTable
+from lerobot_sirius.errors import SiriusDataError, check_choice
 
 
 class Strategy(StrEnum):
@@ -51,12 +51,8 @@ class MemoryConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        strategies = [s.value for s in Strategy]
-        if self.strategy not in strategies:
-            raise SiriusDataError(f"--memory.strategy={self.strategy!r} is not one of {strategies}")
-        scores = [s.value for s in Score]
-        if self.score not in scores:
-            raise SiriusDataError(f"--memory.score={self.score!r} is not one of {scores}")
+        check_choice(self.strategy, list(Strategy), "--memory.strategy")
+        check_choice(self.score, list(Score), "--memory.score")
         if self.capacity is not None and self.capacity < 1:
             raise SiriusDataError(f"--memory.capacity={self.capacity} must be at least 1 episode")
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lerobot_sirius.labels import DataClass, relabel_episodes
+from lerobot_sirius.data.labels import DataClass, relabel_episodes
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""Human workload metrics of deployment data, per round and overall (design.md section 6).
+"""Human workload metrics of deployment data, per round and overall (docs/architecture.md, "Workload").
 
 Only deployment episodes count (warm-start demonstrations are not workload):
 
@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from lerobot_sirius.episodes import EpisodeTable
+from lerobot_sirius.data.frames import EpisodeTable
 
 
 @dataclass(frozen=True)

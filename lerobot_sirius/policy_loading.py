@@ -1,13 +1,15 @@
-"""The deployed policy: loaded from a ``save_pretrained`` folder and stepped once per control step.
+"""The one way a saved policy is loaded and stepped: recording, evaluation and rounds all use it.
 
-Loading and inference are LeRobot's (``PreTrainedConfig.from_pretrained``, the policy class's
-``from_pretrained``, the saved pre/post-processors, ``predict_action``); importing
-``lerobot_sirius.policies`` first registers ``bc_rnn``. ``check_features`` compares what the policy
-expects with what the robot records, before anything moves.
+Loading and inference are LeRobot's: ``PreTrainedConfig.from_pretrained``, the policy class's
+``from_pretrained``, the processors saved next to the weights, and ``predict_action``. Importing
+``lerobot_sirius`` has registered our policy types, so LeRobot finds ``bc_rnn`` by its name.
+``check_features`` compares what the policy expects with what a robot records, before anything moves.
 """
 
 from __future__ import annotations
 
+import contextlib
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,8 +20,9 @@ from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from lerobot.utils.constants import ACTION
 from lerobot.utils.control_utils import predict_action
 
-import lerobot_sirius.policies  # noqa: F401  (registers --policy.type=bc_rnn)
-from lerobot_sirius.labels import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError
+
+CONFIG_FILE = "config.json"
 
 
 def _dataset_shape(feature: dict, visual: bool) -> tuple[int, ...]:
@@ -28,23 +31,34 @@ def _dataset_shape(feature: dict, visual: bool) -> tuple[int, ...]:
     return (shape[2], shape[0], shape[1]) if visual and len(shape) == 3 else shape
 
 
-class PolicyRunner:
-    """Proposes one action per step; its recurrent state runs through the whole episode."""
+def check_policy_path(path: str | Path, flag: str = "--policy.path") -> Path:
+    """``path`` if it holds a saved policy, else a one-line error naming the flag."""
+    path = Path(path)
+    if not (path / CONFIG_FILE).is_file():
+        raise SiriusDataError(f"{flag}={path}: no {CONFIG_FILE} there (not a save_pretrained folder)")
+    return path
 
-    def __init__(self, path: Path, device: str = "cpu"):
-        path = Path(path)
-        if not (path / "config.json").is_file():
-            raise SiriusDataError(f"--policy.path={path}: no config.json (a save_pretrained folder?)")
+
+class LoadedPolicy:
+    """A pretrained policy with its pre/post-processors; proposes one action per control step."""
+
+    def __init__(self, path: str | Path, device: str = "cpu"):
+        path = check_policy_path(path)
         config = PreTrainedConfig.from_pretrained(path)
         config.pretrained_path = path
         config.device = device
         self.config = config
-        self.policy = get_policy_class(config.type).from_pretrained(path, config=config)
+        with contextlib.redirect_stdout(sys.stderr):  # LeRobot prints while loading; keep stdout clean
+            self.policy = get_policy_class(config.type).from_pretrained(path, config=config)
         self.policy.eval()
         self.preprocessor, self.postprocessor = make_pre_post_processors(
             config, pretrained_path=str(path), preprocessor_overrides={"device_processor": {"device": device}}
         )
         self.device = torch.device(device)
+
+    @property
+    def path(self) -> Path:
+        return Path(self.config.pretrained_path)
 
     def check_features(self, features: dict[str, dict]) -> None:
         """One-line error naming every policy input/output the recorded features do not provide."""
@@ -62,12 +76,18 @@ class PolicyRunner:
         if problems:
             raise SiriusDataError(f"--policy.path={self.config.pretrained_path}: " + "; ".join(problems))
 
-    def reset(self) -> None:
+    def reset(self, seed: int | None = None) -> None:
+        """Start an episode: clear the policy's state (and seed its sampling, for reproducible trials)."""
+        if seed is not None:
+            torch.manual_seed(seed)
         self.policy.reset()
         self.preprocessor.reset()
         self.postprocessor.reset()
 
-    def propose(self, observation: dict[str, np.ndarray], task: str, robot_type: str) -> np.ndarray:
+    def propose(
+        self, observation: dict[str, np.ndarray], task: str, robot_type: str | None = None
+    ) -> np.ndarray:
+        """The policy's action for one observation (dataset feature names, unbatched numpy arrays)."""
         wanted = {k: v for k, v in observation.items() if k in self.config.input_features}
         action = predict_action(
             wanted, self.policy, self.device, self.preprocessor, self.postprocessor,

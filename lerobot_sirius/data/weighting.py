@@ -1,4 +1,4 @@
-"""Class weights w(c) = P*(c) / P(c) (design.md section 3).
+"""Class weights w(c) = P*(c) / P(c) (docs/architecture.md, "Weighting" and "Sampling").
 
 ``P(c)`` is the share of class ``c`` among the sampling units of the training memory (one unit per
 frame, or per window start for sequence policies). ``P*(c)`` is the target share of each scheme:
@@ -21,7 +21,8 @@ from enum import StrEnum
 
 import numpy as np
 
-from lerobot_sirius.labels import NUM_CLASSES, DataClass, SiriusDataError
+from lerobot_sirius.data.labels import NUM_CLASSES, DataClass
+from lerobot_sirius.errors import SiriusDataError, check_choice
 
 
 class Scheme(StrEnum):
@@ -51,12 +52,8 @@ class WeightingConfig:
     preintv_frames: int | None = None
 
     def __post_init__(self) -> None:
-        schemes = [s.value for s in Scheme]
-        if self.scheme not in schemes:
-            raise SiriusDataError(f"--weighting.scheme={self.scheme!r} is not one of {schemes}")
-        modes = [m.value for m in Mode]
-        if self.mode not in modes:
-            raise SiriusDataError(f"--weighting.mode={self.mode!r} is not one of {modes}")
+        check_choice(self.scheme, list(Scheme), "--weighting.scheme")
+        check_choice(self.mode, list(Mode), "--weighting.mode")
         for name in ("p_intv", "p_preintv"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:

@@ -21,16 +21,18 @@ import pyarrow.parquet as pq
 from lerobot.datasets import dataset_tools
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sirius.dataset import check_label_features, load_info
-from lerobot_sirius.labels import SiriusDataError
-from lerobot_sirius.memory import MemoryPlan
+from lerobot_sirius.data.memory import MemoryConfig, MemoryPlan, plan_memory
+from lerobot_sirius.data.round_dataset import check_label_features, load_info, read_episodes
+from lerobot_sirius.data.video import decoding_backend
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.references import local_repo_id
 
 
 def open_dataset(root: str | Path, repo_id: str | None = None) -> LeRobotDataset:
     """Load a labelled dataset from disk (never from the hub), checking its ``class`` feature."""
     root = Path(root)
     check_label_features(load_info(root), root)
-    return LeRobotDataset(repo_id or f"local/{root.name}", root=root)
+    return LeRobotDataset(repo_id or local_repo_id(root), root=root, video_backend=decoding_backend())
 
 
 def merge_rounds(roots: list[str | Path], output_root: str | Path, repo_id: str | None = None) -> Path:
@@ -44,7 +46,7 @@ def merge_rounds(roots: list[str | Path], output_root: str | Path, repo_id: str 
     if len(datasets) == 1:
         shutil.copytree(datasets[0].root, output_root)
     else:
-        dataset_tools.merge_datasets(datasets, repo_id or f"local/{output_root.name}", output_dir=output_root)
+        dataset_tools.merge_datasets(datasets, repo_id or local_repo_id(output_root), output_dir=output_root)
         relocate_episode_metadata(output_root)
     return output_root
 
@@ -73,6 +75,23 @@ def materialize(
         shutil.copytree(dataset.root, output_root)
     else:
         dataset_tools.delete_episodes(
-            dataset, plan.evicted, output_dir=output_root, repo_id=repo_id or f"local/{output_root.name}"
+            dataset, plan.evicted, output_dir=output_root, repo_id=repo_id or local_repo_id(output_root)
         )
     return output_root
+
+
+def update_memory(sources: list[str | Path], output_root: str | Path, cfg: MemoryConfig) -> MemoryPlan:
+    """The memory after a round: the previous memory and the new round merged, evicted to capacity.
+
+    This is how ``rounds`` keeps its memory from round to round: evicted episodes are gone for good,
+    as in the paper. ``train --memory.*`` applies a plan to one dataset as a view instead (nothing is
+    rewritten); both decide what stays with :func:`~lerobot_sirius.data.memory.plan_memory`.
+    """
+    output_root = Path(output_root)
+    merged = output_root.with_name(output_root.name + ".merged")
+    shutil.rmtree(merged, ignore_errors=True)
+    merge_rounds(list(sources), merged)
+    plan = plan_memory(read_episodes(merged), cfg)
+    materialize(merged, plan, output_root)
+    shutil.rmtree(merged)
+    return plan

@@ -1,0 +1,83 @@
+"""What the commands print: LeRobot's log format, without the third-party noise known to be harmless.
+
+A first screen full of warnings and tracebacks reads as "it crashed". These messages are printed on
+every run of a working install and need no action, so the commands drop them; ``--verbose`` brings
+them back (and LeRobot's debug logs) for debugging:
+
+- robosuite's import-time notes (no private macro file, no ``robosuite_models``, no mink IK), which it
+  prints twice: through its own handler and again through Python logging;
+- LeRobot's "No accelerated backend detected" and "Device 'None' is not available" on a CPU machine,
+  and its "Using video codec" note; PyOpenGL's "No OpenGL_accelerate module loaded";
+- numpy and ``datasets`` conversion warnings raised inside LeRobot's writer and statistics.
+
+Messages that are not on these lists are never dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from dataclasses import dataclass
+
+from lerobot.utils.utils import init_logging
+
+VERBOSE_FLAG = "--verbose"
+
+
+@dataclass(frozen=True)
+class KnownNoise:
+    """A harmless message: the logger it comes through and the start of its text."""
+
+    logger: str
+    prefix: str
+
+
+KNOWN_LOG_NOISE: tuple[KnownNoise, ...] = (
+    KnownNoise("robosuite_logs", "No private macro file found"),
+    KnownNoise("robosuite_logs", "It is recommended to use a private macro file"),
+    KnownNoise("robosuite_logs", "To setup, run:"),
+    KnownNoise("robosuite_logs", "Could not import robosuite_models"),
+    KnownNoise("robosuite_logs", "Could not load the mink-based whole-body IK"),
+    KnownNoise("", "No accelerated backend detected"),
+    KnownNoise("lerobot.configs.policies", "Device 'None' is not available"),
+    KnownNoise("OpenGL.acceleratesupport", "No OpenGL_accelerate module loaded"),
+    KnownNoise("", "Using video codec:"),
+)
+# (category, start of the message) of Python warnings raised inside third-party code on every run.
+KNOWN_WARNINGS: tuple[tuple[type[Warning], str], ...] = (
+    (DeprecationWarning, "Conversion of an array with ndim > 0 to a scalar"),
+    (RuntimeWarning, "Converting input from bool to"),
+)
+
+
+class DropKnownNoise(logging.Filter):
+    """Drops the records of one logger whose message starts with one of the given prefixes."""
+
+    def __init__(self, prefixes: tuple[str, ...]):
+        super().__init__()
+        self.prefixes = prefixes
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith(self.prefixes)
+
+
+def split_verbose(argv: list[str]) -> tuple[list[str], bool]:
+    """``argv`` without ``--verbose`` (or ``--verbose=true``), and whether it was given."""
+    verbose = any(a in (VERBOSE_FLAG, f"{VERBOSE_FLAG}=true") for a in argv)
+    return [a for a in argv if not a.startswith(VERBOSE_FLAG)], verbose
+
+
+def setup_console(verbose: bool = False) -> None:
+    """LeRobot's console logging (INFO, or DEBUG with ``verbose``), minus the known noise unless verbose."""
+    init_logging(console_level="DEBUG" if verbose else "INFO")
+    if verbose:
+        return
+    by_logger: dict[str, list[str]] = {}
+    for noise in KNOWN_LOG_NOISE:
+        by_logger.setdefault(noise.logger, []).append(noise.prefix)
+    for name, prefixes in by_logger.items():
+        logger = logging.getLogger(name or None)
+        if not any(isinstance(f, DropKnownNoise) for f in logger.filters):
+            logger.addFilter(DropKnownNoise(tuple(prefixes)))
+    for category, message in KNOWN_WARNINGS:
+        warnings.filterwarnings("ignore", message=message, category=category)

@@ -1,0 +1,1 @@
+"""Sirius data: frame labels, round datasets, weighting, sampling, memory and workload."""

@@ -1,0 +1,15 @@
+"""Names of the features and batch entries that Sirius adds to LeRobot's.
+
+Datasets carry ``class`` (who acted, see :mod:`lerobot_sirius.data.labels`) and ``round`` (the
+deployment round, 0 for the warm-start demonstrations) in every frame, and ``next.success`` where the
+task reports it. Training batches carry ``loss_weight``: one weight per timestep of each window,
+which a policy multiplies into its per-timestep loss (see docs/architecture.md, "the path of a
+frame's class").
+"""
+
+from __future__ import annotations
+
+CLASS_FEATURE = "class"
+ROUND_FEATURE = "round"
+SUCCESS_FEATURE = "next.success"
+LOSS_WEIGHT_KEY = "loss_weight"

@@ -1,0 +1,230 @@
+"""Autonomous success of a policy (or of the scripted expert) in simulation, with a 95 % interval.
+
+Episodes run in worker processes (each builds its environment and actor once; with one worker, in
+this process). Episode ``i`` uses seed ``seed + i`` for the environment reset, the policy's sampling
+and the expert's style, so the result does not depend on the number of workers. LeRobot's own
+``lerobot-eval`` batches environments in one process and reports no interval, hence this module; the
+policy itself is loaded by :mod:`lerobot_sirius.policy_loading`, with LeRobot's factories.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as futures
+import math
+import multiprocessing
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from tqdm import tqdm
+
+from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimEnvConfig
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.experts.style import ExpertStyleConfig
+from lerobot_sirius.policy_loading import check_policy_path
+from lerobot_sirius.references import PolicyRef
+
+EXPERT = "expert"
+Z_95 = 1.959964  # two-sided 95 % normal quantile, for the Wilson interval
+
+
+@dataclass
+class EvalPolicyArgs(PolicyRef):
+    """Which actor to evaluate: ``--policy.type=expert`` or ``--policy.path=DIR`` (a LeRobot checkpoint)."""
+
+    type: str | None = None
+    # The expert's per-episode style ranges (``--policy.style.action_noise='[0.3,0.3]'`` makes it weaker).
+    style: ExpertStyleConfig = field(default_factory=ExpertStyleConfig)
+
+
+@dataclass
+class EvalSettings:
+    n_episodes: int = 50
+    n_workers: int = 1
+    seed: int = 0
+
+
+@dataclass
+class EvalCommandConfig:
+    # ``--env.type=robosuite`` (the default, and the only simulated env with experts and an operator).
+    env: SimEnvConfig = field(default_factory=RobosuiteEnvConfig)
+    policy: EvalPolicyArgs = field(default_factory=EvalPolicyArgs)
+    eval: EvalSettings = field(default_factory=EvalSettings)
+    json: bool = False  # print the result as JSON instead of a table
+    output: Path | None = None  # also write the JSON result to this file
+
+
+@dataclass
+class EpisodeResult:
+    seed: int
+    success: bool
+    length: int
+
+
+class Actor(Protocol):
+    """Something that acts in a ``RobosuiteEnv``: the scripted expert or a pretrained policy."""
+
+    def reset(self, seed: int) -> None: ...
+
+    def act(self, env: Any, observation: dict) -> np.ndarray: ...
+
+
+class ExpertActor:
+    """The task's scripted expert, its style drawn from each episode's seed."""
+
+    def __init__(self, task: str, style: ExpertStyleConfig):
+        from lerobot_sirius.experts import make_expert
+
+        self.expert = make_expert(task)
+        self.expert.config.style = style
+
+    def reset(self, seed: int) -> None:
+        self.expert.reset(seed)
+
+    def act(self, env: Any, observation: dict) -> np.ndarray:
+        return self.expert.act(env)
+
+
+class PolicyActor:
+    """A saved policy acting on the environment's observations."""
+
+    def __init__(self, path: Path, device: str):
+        import torch
+
+        from lerobot_sirius.policy_loading import LoadedPolicy
+
+        torch.set_num_threads(1)
+        self.loaded = LoadedPolicy(path, device)
+
+    def reset(self, seed: int) -> None:
+        self.loaded.reset(seed)
+
+    def act(self, env: Any, observation: dict) -> np.ndarray:
+        from lerobot_sirius.envs.robosuite_env import lerobot_observation
+
+        return self.loaded.propose(lerobot_observation(observation), env.task_description)
+
+
+def check_policy(policy: EvalPolicyArgs) -> None:
+    """One of ``--policy.type=expert`` or ``--policy.path=DIR`` (an existing directory) is required."""
+    if policy.path is None and policy.type != EXPERT:
+        raise SiriusDataError("eval needs --policy.path=DIR (a pretrained policy) or --policy.type=expert")
+    if policy.path is not None:
+        check_policy_path(policy.path)
+
+
+def make_actor(task: str, policy: EvalPolicyArgs) -> Actor:
+    if policy.path is None:
+        return ExpertActor(task, policy.style)
+    return PolicyActor(Path(policy.path), policy.device)
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
+    """Build this worker's environment and actor once."""
+    from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+
+    _WORKER["env"] = RobosuiteEnv(task=env_cfg.task, **{**env_cfg.gym_kwargs, "render_mode": None})
+    _WORKER["actor"] = make_actor(env_cfg.task, policy)
+
+
+def run_episode(seed: int) -> EpisodeResult:
+    """One episode in this worker's environment, until success or the horizon."""
+    env, actor = _WORKER["env"], _WORKER["actor"]
+    observation, info = env.reset(seed=seed)
+    actor.reset(seed)
+    length = 0
+    while True:
+        observation, _, terminated, truncated, info = env.step(actor.act(env, observation))
+        length += 1
+        if terminated or truncated:
+            return EpisodeResult(seed=seed, success=bool(info["is_success"]), length=length)
+
+
+def wilson_interval(successes: int, n: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate (sensible at 0 % and 100 %, unlike the normal one)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + Z_95**2 / (2 * n)) / (1 + Z_95**2 / n)
+    half = Z_95 * math.sqrt(p * (1 - p) / n + Z_95**2 / (4 * n**2)) / (1 + Z_95**2 / n)
+    low = 0.0 if successes == 0 else max(0.0, centre - half)  # exact bounds where rounding would miss
+    high = 1.0 if successes == n else min(1.0, centre + half)
+    return low, high
+
+
+def summarise(results: list[EpisodeResult], cfg: EvalCommandConfig, wall_s: float) -> dict:
+    results = sorted(results, key=lambda r: r.seed)
+    successes = sum(r.success for r in results)
+    low, high = wilson_interval(successes, len(results))
+    return {
+        "task": cfg.env.task,
+        "policy": EXPERT if cfg.policy.path is None else str(cfg.policy.path),
+        "n_episodes": len(results),
+        "n_workers": cfg.eval.n_workers,
+        "seed": cfg.eval.seed,
+        "horizon": cfg.env.episode_length,
+        "success_rate": successes / max(1, len(results)),
+        "success_ci95": [low, high],
+        "mean_episode_length": float(np.mean([r.length for r in results])) if results else 0.0,
+        "wall_s": wall_s,
+        "episodes_per_minute": 60.0 * len(results) / wall_s if wall_s > 0 else 0.0,
+        "episodes": [asdict(r) for r in results],
+    }
+
+
+def run_eval(cfg: EvalCommandConfig, progress: bool = True) -> dict:
+    """Evaluate ``cfg.policy`` on ``cfg.env`` over ``cfg.eval`` and return the summary dict."""
+    check_policy(cfg.policy)
+    if cfg.eval.n_episodes < 1 or cfg.eval.n_workers < 1:
+        raise SiriusDataError("--eval.n_episodes and --eval.n_workers must be at least 1")
+    seeds = [cfg.eval.seed + i for i in range(cfg.eval.n_episodes)]
+    workers = min(cfg.eval.n_workers, len(seeds))
+    start = time.perf_counter()
+    bar = {"total": len(seeds), "desc": "eval episodes", "disable": not progress}
+    if workers == 1:  # in this process: no worker start-up cost
+        _init_worker(cfg.env, cfg.policy)
+        try:
+            results = list(tqdm(map(run_episode, seeds), **bar))
+        finally:
+            _WORKER.pop("env").close()
+            _WORKER.clear()
+    else:
+        context = multiprocessing.get_context("spawn")  # OpenGL and torch state must not be forked
+        with futures.ProcessPoolExecutor(workers, context, _init_worker, (cfg.env, cfg.policy)) as pool:
+            jobs = [pool.submit(run_episode, seed) for seed in seeds]
+            results = [job.result() for job in tqdm(futures.as_completed(jobs), **bar)]
+    return summarise(results, cfg, time.perf_counter() - start)
+
+
+def evaluate(
+    task: str,
+    policy_path: str | Path | None = None,
+    n_episodes: int = 50,
+    n_workers: int = 1,
+    seed: int = 0,
+    horizon: int | None = None,
+    cameras: tuple[str, ...] = (),
+    image_size: int = 84,
+    device: str = "cpu",
+    progress: bool = False,
+    expert_style: ExpertStyleConfig | None = None,
+) -> dict:
+    """Python entry point of ``eval`` (used by ``rounds``); ``policy_path=None`` runs the scripted expert
+    (with ``expert_style``'s ranges if given)."""
+    env = RobosuiteEnvConfig(task=task, episode_length=horizon, cameras=list(cameras), image_size=image_size)
+    cfg = EvalCommandConfig(
+        env=env,
+        policy=EvalPolicyArgs(
+            type=EXPERT if policy_path is None else None,
+            path=policy_path,
+            device=device,
+            style=expert_style or ExpertStyleConfig(),
+        ),
+        eval=EvalSettings(n_episodes=n_episodes, n_workers=n_workers, seed=seed),
+    )
+    return run_eval(cfg, progress=progress)

@@ -1,0 +1,53 @@
+"""A fresh clone is usable as the README says: nothing machine-specific is tracked, set-up can start."""
+
+import os
+import re
+import shlex
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+SETUP_COMMENT = "# set up"
+
+
+def readme_setup_line(readme: Path) -> str:
+    """The command under the README's ``# set up`` comment, in its first bash block."""
+    block = re.search(r"```bash\n(.*?)```", readme.read_text(), re.S)
+    assert block, f"{readme}: no bash block"
+    lines = block.group(1).splitlines()
+    starts = [i for i, line in enumerate(lines) if line.startswith(SETUP_COMMENT)]
+    assert starts, f"{readme}: the first bash block has no '{SETUP_COMMENT}' comment"
+    return lines[starts[0] + 1].strip()
+
+
+@pytest.fixture(scope="module")
+def clone(tmp_path_factory) -> Path:
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("needs git and a git checkout")
+    target = tmp_path_factory.mktemp("clone") / "lerobot-sirius"
+    subprocess.run(["git", "clone", "-q", str(REPO), str(target)], check=True, timeout=120)
+    return target
+
+
+def test_clone_has_no_link_out_of_the_tree(clone):
+    outside = []
+    for path in clone.rglob("*"):
+        if ".git" in path.relative_to(clone).parts or not path.is_symlink():
+            continue
+        resolved = (path.parent / os.readlink(path)).resolve()
+        if not resolved.is_relative_to(clone.resolve()):
+            outside.append(f"{path.relative_to(clone)} -> {os.readlink(path)}")
+    assert not outside, f"tracked links point outside the repository: {outside}"
+
+
+def test_readme_setup_first_step_succeeds_in_a_fresh_clone(clone):
+    first_step = readme_setup_line(clone / "README.md").split("&&")[0].strip()
+    argv = shlex.split(first_step)
+    assert argv[:2] == ["python3.11", "-m"], f"unexpected set-up command: {first_step}"
+    if shutil.which(argv[0]) is None:
+        pytest.skip(f"{argv[0]} is not on PATH")
+    result = subprocess.run(argv, cwd=clone, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, f"{first_step!r} failed in a fresh clone: {result.stderr.strip()}"
