@@ -2,7 +2,7 @@
 output_dir: outputs/rounds/lift_tiny
 rounds: 2
 method: sirius
-parallel: false
+protocol: rounds
 env:
   task: Lift
   episode_length: 120
@@ -23,7 +23,6 @@ memory:
   strategy: lfi
 train:
   steps: 30
-  finetune_steps: 20
   batch_size: 8
   save_freq: 30
   log_freq: 10

@@ -5,7 +5,8 @@
 output_dir: outputs/rounds/nut_assembly
 rounds: 3
 method: sirius
-parallel: true
+# The protocol of the paper's experiments (Figs. 4-7); protocol: parallel runs Algorithm 1.
+protocol: rounds
 env:
   task: NutAssemblySquare
   episode_length: 400
@@ -31,6 +32,13 @@ train:
   save_freq: 25000
   log_freq: 500
   init_from_previous: false
+  # The paper's inputs: the two cameras and proprioception, never the object state.
+  inputs: [observation.state, observation.images.agentview, observation.images.robot0_eye_in_hand]
+# The paper's evaluation: every checkpoint (every 50 epochs of 500 steps) on selection trials, the
+# best three on 100 other trials; the best one is deployed.
 eval:
-  n_episodes: 50
+  checkpoints: all
+  selection_episodes: 50
+  n_episodes: 100
+  top_k: 3
   n_workers: 4

@@ -6,7 +6,7 @@
 output_dir: outputs/rounds/quickstart
 rounds: 3
 method: sirius
-parallel: true
+protocol: parallel
 env:
   task: NutAssemblySquare
   episode_length: 400

@@ -3,7 +3,8 @@
 output_dir: outputs/rounds/tool_hang
 rounds: 3
 method: sirius
-parallel: true
+# With a person deploying, Algorithm 1: round r+1 is collected by pi_r while pi_(r+1) trains.
+protocol: parallel
 env:
   task: ToolHang
   episode_length: 700
@@ -29,6 +30,9 @@ train:
   save_freq: 25000
   log_freq: 500
   init_from_previous: false
+  inputs: [observation.state, observation.images.agentview, observation.images.robot0_eye_in_hand]
 eval:
-  n_episodes: 50
+  checkpoints: all
+  selection_episodes: 50
+  n_episodes: 100
   n_workers: 4

@@ -36,9 +36,10 @@ from accelerate import Accelerator
 from lerobot.configs.default import DatasetConfig, WandBConfig
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.train import TrainPipelineConfig
+from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.factory import make_dataset
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
-from lerobot.datasets.utils import cycle
+from lerobot.datasets.utils import cycle, dataset_to_policy_features
 from lerobot.optim.factory import make_optimizer_and_scheduler
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.processor import PolicyProcessorPipeline
@@ -107,6 +108,10 @@ class TrainConfig:
     save_freq: int = 5_000
     log_freq: int = 100
     wandb: WandBConfig = field(default_factory=WandBConfig)
+    # Observation features the policy gets, e.g. '[observation.state,observation.images.agentview]'.
+    # Default: every observation feature of the dataset, except the object state when cameras are
+    # used (it is privileged simulator state that a real camera policy never has, as in the paper).
+    inputs: list[str] | None = None
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "save_freq", "log_freq"):
@@ -195,6 +200,23 @@ def build_policy_config(cfg: TrainConfig, out: Path) -> PreTrainedConfig:
             "give --policy.type=bc_rnn (train from scratch) or --policy.path=DIR (fine-tune)"
         )
     return cfg.policy
+
+
+def policy_inputs(meta: LeRobotDatasetMetadata, wanted: list[str] | None) -> dict[str, PolicyFeature]:
+    """The observation features a new policy is built with (see ``TrainConfig.inputs``)."""
+    features = {
+        key: ft
+        for key, ft in dataset_to_policy_features(meta.features).items()
+        if ft.type is not FeatureType.ACTION
+    }
+    if wanted is not None:
+        missing = [key for key in wanted if key not in features]
+        if missing:
+            raise SiriusDataError(f"--inputs: {meta.root} has no observation features {missing}")
+        return {key: features[key] for key in wanted}
+    if any(ft.type is FeatureType.VISUAL for ft in features.values()):
+        return {key: ft for key, ft in features.items() if ft.type is not FeatureType.ENV}
+    return features
 
 
 def build_processors(policy, policy_cfg: PreTrainedConfig, meta: LeRobotDatasetMetadata, resume: bool):
@@ -293,6 +315,9 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
     labels = read_labels(root)
     plan = plan_memory(EpisodeTable.from_labels(labels), cfg.memory)
     meta = LeRobotDatasetMetadata(repo_id, root=root)
+    if policy_cfg.pretrained_path is None:
+        policy_cfg.input_features = policy_inputs(meta, cfg.inputs)
+    logging.info("policy inputs: %s", ", ".join(policy_cfg.input_features))
     policy = make_policy(policy_cfg, ds_meta=meta)
     preprocessor, postprocessor = build_processors(policy, policy_cfg, meta, cfg.resume)
     lr_cfg = lerobot_config(cfg, policy_cfg, root, repo_id, out)
@@ -441,3 +466,5 @@ def log_weights(sampler: SiriusSampler, plan: MemoryPlan, root: Path) -> None:
             row["target"],
             row["weight"],
         )
+    for line in sampler.weights.warnings():
+        logging.warning(line)

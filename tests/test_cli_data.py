@@ -139,3 +139,15 @@ def test_console_script_exit_codes(rounds_dataset):
         "lerobot-sirius memory: error: --memory.capacity=1 is below the 2 protected demo episodes; "
         "raise the capacity or pass --memory.keep_demos=false"
     ]
+
+
+def test_stats_warns_when_a_class_is_never_learned(tmp_path, capsys):
+    # DEMO share 0.6 > 1 - p_intv: sirius clamps P*(robot) to 0
+    root = write_dataset(tmp_path / "demo_heavy", [[D] * 60, [R] * 30 + [I] * 10], rounds=[0, 1])
+    out = run_inline(capsys, "stats", f"--dataset.root={root}")
+    assert out.returncode == 0, out.stderr
+    assert "warning: class robot:" in out.stdout and "never learned" in out.stdout
+    report = json.loads(run_inline(capsys, "stats", f"--dataset.root={root}", "--json").stdout)
+    assert len(report["warnings"]) == 1
+    assert json.loads(run_inline(capsys, "stats", f"--dataset.root={root}", "--weighting.p_intv=0.2",
+                                 "--json").stdout)["warnings"] == []  # fmt: skip

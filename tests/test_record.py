@@ -26,7 +26,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_sirius.data.labels import DataClass
-from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.data.video import decoding_backend
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.envs.robosuite_env import ENV_STATE_DIMS, STATE_NAMES
@@ -176,23 +176,23 @@ def test_deployment_labels_robot_intv_and_preintv(tmp_path, weak_policy):
     assert logged.num_rows == classes.size
 
 
-def test_policy_source_swaps_the_policy_between_episodes(tmp_path, weak_policy):
-    """A deployment asks its policy source at every episode start (rounds, parallel mode)."""
-    second = tmp_path / "second_policy"
-    shutil.copytree(weak_policy, second)
-    asked: list[Path] = []
-
-    def source() -> Path:
-        asked.append(weak_policy if len(asked) < 1 else second)
-        return asked[-1]
-
-    cfg = RecordConfig(
-        env=lift_env(horizon=20), teleop=operator(), policy=PolicyRef(path=weak_policy),
-        dataset=RecordDatasetConfig(root=tmp_path / "round", round=1, num_episodes=3),
-    )  # fmt: skip
-    summary = record(cfg, policy_source=source)
-    assert len(asked) == 3
-    assert summary["episode_policies"] == [str(weak_policy), str(second), str(second)]
+def test_failed_episodes_are_dropped_counted_and_logged_and_seeds_continue(tmp_path):
+    root, log = tmp_path / "demos", tmp_path / "outcomes.jsonl"
+    # 10 steps are too few for the expert to lift the cube: every attempt fails and is dropped
+    short = run(root, env=lift_env(horizon=10), dataset_num_episodes=2, dataset_keep_failed=False,
+                outcomes_log=log)  # fmt: skip
+    assert short["stopped_by"] == "too_many_failures" and short["dropped_failed"] == 3
+    assert short["episodes_saved"] == 0 and not root.exists()  # an empty dataset is not left behind
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [(e["seed"], e["saved"], e["success"]) for e in lines] == [
+        (0, False, False), (1, False, False), (2, False, False)
+    ]
+    done = run(root, env=lift_env(horizon=80), dataset_num_episodes=2, dataset_keep_failed=False,
+               outcomes_log=log)  # fmt: skip
+    assert done["episodes_saved"] == 2 and done["dropped_failed"] == 0
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [e["seed"] for e in lines] == [0, 1, 2, 3, 4] and all(e["saved"] for e in lines[3:])
+    assert read_episodes(root).success.all()
 
 
 def test_robot_type_runs_the_same_loop_as_the_gym_path(tmp_path, demos):

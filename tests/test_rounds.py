@@ -58,6 +58,14 @@ def test_tiny_run_writes_every_output(finished_run):
         assert memory.is_demo.sum() == 3  # demos are protected
     results = json.loads((out / "results.json").read_text())
     assert results["method"] == "sirius" and results["num_rounds"] == 2
+    # the experiments' protocol: round r is collected by pi_r
+    assert results["protocol"] == "rounds"
+    assert [row["deployed_policy"] for row in results["rounds"]] == [None, "policy_001", "policy_002"]
+    for r in (1, 2):
+        row, episodes = results["rounds"][r], read_episodes(out / "rounds" / f"round_{r:03d}")
+        assert episodes.success.all()  # failed team episodes never enter the data...
+        assert row["attempts"] == len(episodes) + row["dropped_failed"]  # ...but are counted
+        assert row["team_success_rate"] == pytest.approx(len(episodes) / row["attempts"])
     assert [row["round"] for row in results["rounds"]] == [0, 1, 2]
     for row in results["rounds"]:
         assert set(RESULT_FIELDS) <= set(row)
@@ -76,7 +84,7 @@ def test_tiny_run_writes_every_output(finished_run):
         assert image.width > 100 and image.height > 100
     assert (out / "rounds.rrd").stat().st_size > 1000
     trained = [json.loads((out / "stages" / f"train_policy_{k:03d}.json").read_text()) for k in (1, 2, 3)]
-    assert [t["steps"] for t in trained] == [30, 20, 20]  # pi_2, pi_3 fine-tune their predecessor
+    assert [t["steps"] for t in trained] == [30, 30, 30]  # every policy from a fresh initialisation
     for k in (1, 2, 3):
         policy = BCRNNPolicy.from_pretrained(
             out / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / "pretrained_model"
@@ -86,10 +94,12 @@ def test_tiny_run_writes_every_output(finished_run):
         assert set(policy.config.input_features) == {"observation.state", "observation.environment_state"}
 
 
-def test_data_from_trains_iwr_from_scratch_on_another_runs_rounds(finished_run, tmp_path):
+def test_data_from_trains_iwr_fine_tuned_on_another_runs_rounds(finished_run, tmp_path):
     source, _ = finished_run
     out = tmp_path / "iwr"
-    flags = [f"--data.from={source}", "--method=iwr", "--train.init_from_previous=false", "--rerun=false"]
+    flags = [f"--data.from={source}", "--method=iwr", "--train.init_from_previous=true",
+             "--train.finetune_steps=20", "--rerun=false", "--train.save_freq=10",
+             "--eval.checkpoints=all", "--eval.selection_episodes=2", "--eval.top_k=2"]  # fmt: skip
     done = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     assert not (out / "rounds").exists()  # nothing recorded: the source's rounds are reused
@@ -100,11 +110,25 @@ def test_data_from_trains_iwr_from_scratch_on_another_runs_rounds(finished_run, 
             read_episodes(source / "memory" / f"round_{r:03d}")
         )
     trained = [json.loads((out / "stages" / f"train_policy_{k:03d}.json").read_text()) for k in (1, 2, 3)]
-    assert [t["steps"] for t in trained] == [30, 30, 30]  # every policy from scratch
+    assert [t["steps"] for t in trained] == [30, 20, 20]  # pi_2, pi_3 fine-tune their predecessor
     for k in (1, 2, 3):
         pretrained = out / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / "pretrained_model"
         saved = json.loads((pretrained / "sirius_train_config.json").read_text())
-        assert saved["weighting"]["scheme"] == "iwr" and saved["policy"]["pretrained_path"] is None
+        assert saved["weighting"]["scheme"] == "iwr"
+        started_from = saved["policy"]["pretrained_path"]
+        assert (started_from is None) == (k == 1)
+        if k > 1:
+            assert f"policy_{k - 1:03d}" in started_from
+    # every checkpoint tried on selection seeds, the best two reported on other seeds, the best deployed
+    for k in (1, 2, 3):
+        evaluation = json.loads((out / "eval" / f"policy_{k:03d}.json").read_text())
+        assert len(evaluation["selection"]) == (3 if k == 1 else 2)
+        selection_seeds = {e["seed"] for s in evaluation["selection"] for e in s["episodes"]}
+        report_seeds = {e["seed"] for r in evaluation["report"] for e in r["episodes"]}
+        assert selection_seeds and report_seeds and not selection_seeds & report_seeds
+        best = max(enumerate(evaluation["selection"]), key=lambda i: (i[1]["success_rate"], i[0]))[1]
+        marker = json.loads((out / "stages" / f"eval_policy_{k:03d}.json").read_text())
+        assert marker["deployed"] == best["checkpoint"] == evaluation["report"][0]["checkpoint"]
 
 
 @pytest.mark.parametrize(("method", "scheme"), [("sirius", "sirius"), ("iwr", "iwr"), ("bc", "uniform")])
@@ -124,7 +148,7 @@ def test_kill_after_first_round_then_resume(tmp_path):
     out = tmp_path / "run"
     marker = out / "stages" / "memory_round_001.json"
     proc = subprocess.Popen(
-        rounds_command(out, "--parallel=true"),
+        rounds_command(out, "--protocol=parallel"),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         start_new_session=True,
@@ -137,14 +161,13 @@ def test_kill_after_first_round_then_resume(tmp_path):
     proc.wait()
     round1 = out / "rounds" / "round_001"
     files = {p: p.stat().st_mtime_ns for p in round1.rglob("*") if p.is_file()}
-    resumed = subprocess.run(
-        rounds_command(out, "--parallel=true", "--rerun=false"), capture_output=True, text=True, timeout=600
-    )
+    command = rounds_command(out, "--protocol=parallel", "--rerun=false")
+    resumed = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert {p: p.stat().st_mtime_ns for p in round1.rglob("*") if p.is_file()} == files
     results = json.loads((out / "results.json").read_text())
     assert [row["round"] for row in results["rounds"]] == [0, 1, 2]
     assert (out / "stages" / "eval_policy_003.json").exists()
-    # parallel mode: round 2 ran pi_1 until pi_2 (trained at the same time) was ready
-    deployed = results["rounds"][2]["deployed_policies"]
-    assert len(deployed) == 2 and set(deployed) <= {"policy_001", "policy_002"}
+    # Algorithm 1: round 2 is collected by pi_1 while pi_2 trains
+    assert results["protocol"] == "parallel"
+    assert [row["deployed_policy"] for row in results["rounds"]] == [None, "policy_001", "policy_001"]

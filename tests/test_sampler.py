@@ -32,13 +32,35 @@ def synthetic_labels(n_episodes=400, length=100, seed=0) -> FrameLabels:
     return frame_labels(classes, rounds=[0 if e < 40 else 1 for e in range(n_episodes)])
 
 
+def expected_class_mass(sampler: SiriusSampler, labels: FrameLabels) -> np.ndarray:
+    """Exact expected loss-weight mass per class of one draw: sum over windows of p(s) * mass(s)."""
+    per_window = np.stack([sampler.class_mass(np.array([s])) for s in labels.index])
+    return sampler.draw_probabilities() @ per_window
+
+
 @pytest.mark.parametrize("scheme", ["sirius", "iwr", "uniform"])
-def test_empirical_shares_match_targets(scheme):
+def test_sampler_and_loss_modes_put_the_same_expected_mass_on_every_class(scheme):
+    labels = synthetic_labels(n_episodes=60, length=40)
+    modes = {
+        mode: SiriusSampler(labels, WeightingConfig(scheme=scheme, mode=mode), seq_length=10)
+        for mode in ("sampler", "loss")
+    }
+    expected = {mode: expected_class_mass(sampler, labels) for mode, sampler in modes.items()}
+    np.testing.assert_allclose(expected["sampler"], expected["loss"], rtol=1e-6)  # float32 weights
+    # and the empirical mass of a finite stream matches it within sampling error, in both modes
+    for mode, sampler in modes.items():
+        draws = sampler.draw(200_000, np.random.default_rng(0))
+        empirical = sampler.class_mass(draws) / draws.size
+        np.testing.assert_allclose(empirical, expected[mode], rtol=0.03, atol=2e-3)
+
+
+@pytest.mark.parametrize("scheme", ["sirius", "iwr", "uniform"])
+def test_class_mass_shares_follow_the_targets(scheme):
     labels = synthetic_labels()
     sampler = SiriusSampler(labels, WeightingConfig(scheme=scheme), seq_length=10, num_samples=100_000)
-    draws = sampler.epoch_draws(0)
-    shares = np.bincount(sampler.class_of_positions(draws), minlength=4) / draws.size
-    np.testing.assert_allclose(shares, sampler.weights.target, atol=0.01)
+    mass = sampler.class_mass(sampler.epoch_draws(0))
+    # windows cover the first frames of an episode less often, so shares sit within ~2 % of P*(c)
+    np.testing.assert_allclose(mass / mass.sum(), sampler.weights.target, atol=0.02)
     assert sampler.weights.target[I] == pytest.approx(
         0.5 if scheme != "uniform" else sampler.weights.share[I]
     )
@@ -57,15 +79,20 @@ def test_loss_mode_draws_uniformly_and_weights_timesteps():
     assert w[0] == 0.0 and w[3] > 1.0
 
 
-def test_sampler_mode_masks_zero_weight_timesteps_and_padding():
+def test_sampler_mode_draws_windows_that_reach_into_an_intervention():
     labels = synthetic_labels(length=100)
     sampler = SiriusSampler(labels, WeightingConfig(), seq_length=10)
-    preintv = int(np.flatnonzero(labels.data_class == P)[0])
-    w = sampler.timestep_weights(torch.tensor([preintv - 2, 95]))
-    assert w[0, :2].tolist() == [1.0, 1.0] and w[0, 2].item() == 0.0
+    onset = int(np.flatnonzero(labels.data_class == I)[0])
+    probability = dict(zip(labels.index.tolist(), sampler.draw_probabilities(), strict=True))
+    # a window starting on PREINTV (weight 0) that reaches the onset is drawn, one that does not is not
+    assert probability[onset - 5] > 0 and probability[onset - 12] == 0
+    w = sampler.timestep_weights(torch.tensor([onset - 5, 95]))
+    assert (w[0, :5] == 0).all() and (w[0, 5:] > 0).all()
+    # each window's weights average to the mean mass over its unpadded steps: importance weights
+    mass = sampler.class_mass(np.array([onset - 5]))
+    assert mass.sum() == pytest.approx(float(w[0].sum()))
     # window from frame 95 of a 100-frame episode: five real frames, five padded
-    assert w[1].tolist() == [1.0] * 5 + [0.0] * 5
-    assert (sampler.epoch_draws(0) != preintv).all()
+    assert (w[1, 5:] == 0).all() and torch.allclose(w[1, :5], w[1, :1].expand(5))
 
 
 def test_evicted_episodes_are_never_drawn():
@@ -125,13 +152,14 @@ def test_kept_episode_missing_from_dataset_is_an_error(tmp_path):
         SiriusSampler(labels, WeightingConfig(), episodes=[1, 2], dataset_index=np.arange(100))
 
 
-def test_batch_class_shares_for_logging():
+def test_batch_class_shares_are_shares_of_the_loss_mass():
     labels = synthetic_labels()
-    sampler = SiriusSampler(labels, WeightingConfig())
-    shares = sampler.batch_class_shares(torch.tensor([0, 1, 5000, 5001]))
+    sampler = SiriusSampler(labels, WeightingConfig(), seq_length=1)
+    demo, intv = 0, int(np.flatnonzero(labels.data_class == I)[0])
+    shares = sampler.batch_class_shares(torch.tensor([demo, intv]))
     assert set(shares) == set(CLASS_LABELS)
     assert sum(shares.values()) == pytest.approx(1.0)
-    assert shares["demo"] == 0.5
+    assert shares["demo"] == pytest.approx(0.5) and shares["intv"] == pytest.approx(0.5)
 
 
 def test_torch_dataloader_uses_the_sampler(tmp_path):

@@ -19,9 +19,10 @@ from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.data.weighting import WeightingConfig
 from lerobot_sirius.data.windows import WindowDataset
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
-from lerobot_sirius.testing.datasets import Episode, write_dataset
+from lerobot_sirius.testing.datasets import Episode, camera_feature, low_dim_features, write_dataset
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
 STATE, ACTION = 4, 2
@@ -352,3 +353,29 @@ def test_lerobot_train_fine_tunes_a_sirius_checkpoint(tmp_path, conflicting):
     assert (
         tmp_path / "lerobot" / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
     ).is_file()
+
+
+def test_camera_policies_get_no_object_state_and_inputs_can_be_named(tmp_path):
+    features = {
+        **low_dim_features(state_dim=STATE, action_dim=ACTION, success=False),
+        "observation.environment_state": {"dtype": "float32", "shape": (5,), "names": None},
+        "observation.images.agentview": camera_feature(32, dtype="image"),
+    }
+    root = write_dataset(tmp_path / "cams", [[DataClass.DEMO] * 8] * 2, features=features)
+
+    def inputs(**options) -> set[str]:
+        cfg = TrainConfig(
+            dataset=TrainDatasetConfig(root=root),
+            policy=BCRNNConfig(device="cpu", push_to_hub=False, rnn_hidden_dim=8, rnn_num_layers=1),
+            output_dir=tmp_path / f"run{len(list(tmp_path.iterdir()))}",
+            steps=1, batch_size=2, save_freq=1, **options,
+        )  # fmt: skip
+        return set(json.loads((train(cfg) / "config.json").read_text())["input_features"])
+
+    assert inputs() == {"observation.state", "observation.images.agentview"}
+    assert inputs(inputs=["observation.state", "observation.environment_state"]) == {
+        "observation.state",
+        "observation.environment_state",
+    }
+    with pytest.raises(SiriusDataError, match="--inputs"):
+        inputs(inputs=["observation.images.wrist"])

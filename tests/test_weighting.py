@@ -83,6 +83,12 @@ def test_negative_robot_target_is_clamped_and_renormalised():
     cw = weights([800, 100, 100, 0])
     np.testing.assert_allclose(cw.target, [0.8 / 1.3, 0.0, 0.5 / 1.3, 0.0])
     assert cw.weight[R] == 0.0
+    assert cw.unlearned_classes() == [R]
+    assert len(cw.warnings()) == 1 and "class robot: 100 frames" in cw.warnings()[0]
+
+
+def test_no_warning_when_every_class_is_learned_or_preintv_is_off_by_flag():
+    assert weights([100, 500, 100, 50]).warnings() == []
 
 
 def test_uniform_is_all_ones():

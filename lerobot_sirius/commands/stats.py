@@ -29,6 +29,7 @@ def render(report: dict) -> str:
         row = [c.label, entry["frames"], entry["share"], entry["target"], entry["weight"]]
         rows.append(row + ([sampled[c.label]] if sampled else []))
     out += ["", format_table(headers, rows)]
+    out += [f"warning: {line}" for line in report["warnings"]]
     round_rows = []
     for r, entry in report["rounds"].items():
         w = entry["workload"]

@@ -1,16 +1,22 @@
-"""Weighted sampling of training windows by data class (docs/architecture.md, "Weighting" and "Sampling").
+"""Weighted sampling of training windows by data class (docs/architecture.md, "Weighting", "Sampling").
 
 A sampling unit is the window of ``seq_length`` frames that starts at a frame (windows running past
 the episode end are padded, as LeRobot's ``*_is_pad`` masks do), so there is one unit per frame of the
-episodes kept by the memory. The unit's class is the class of its first frame.
+episodes kept by the memory. Every unpadded timestep ``t`` of a window carries the weight
+``w(c_t) = P*(c_t) / P(c_t)`` of its frame's class; the window's weight mass is ``W(s) = sum_t w(c_t)``.
 
-- ``sampler`` mode draws units with probability proportional to w(class); timesteps whose class has
-  weight 0 (PREINTV under the default ``sirius`` scheme) are masked out of the loss.
-- ``loss`` mode draws units uniformly and weights each timestep's loss by w(class at that timestep).
+- ``loss`` mode (the reference code's way) draws windows uniformly and multiplies each timestep's
+  loss by ``w(c_t)``.
+- ``sampler`` mode draws window ``s`` with probability ``W(s) / sum W`` and multiplies each
+  timestep's loss by ``w(c_t) * mean(W) / W(s)``. This is importance sampling of the loss mode: both
+  put the same expected weight on every frame, so they have the same expected gradient, and the
+  sampler mode spends its batches on the windows that carry weight. A window that starts on a
+  zero-weight frame (PREINTV under ``sirius``) is still drawn when it reaches into an intervention,
+  so intervention onsets are not under-sampled (drawing by the class of the first frame would be).
 
-Draws are two-stage, class first (four classes, cumulative table) then a uniform unit within it, so
-each draw is O(1) after an O(N) setup. The draw stream is a pure function of ``seed`` and the draw
-number, so a resumed run continues exactly where the saved one stopped (``set_start``).
+Draws are inverse-CDF lookups in a table built once (O(N)), vectorised over a whole epoch. The draw
+stream is a pure function of ``seed`` and the draw number, so a resumed run continues exactly where
+the saved one stopped (``set_start``).
 
 Indices are positions valid for the dataset object the sampler serves: LeRobot 0.4.4's
 ``EpisodeAwareSampler`` yields absolute frame indices, which point at the wrong frames once a dataset
@@ -32,7 +38,7 @@ from lerobot_sirius.errors import SiriusDataError
 
 
 class SiriusSampler(Sampler[int]):
-    """Draws window starts of the kept episodes by class weight; see the module docstring."""
+    """Draws window starts of the kept episodes by weight mass; see the module docstring."""
 
     def __init__(
         self,
@@ -50,6 +56,7 @@ class SiriusSampler(Sampler[int]):
         if weighting.preintv_frames is not None:
             labels = labels.with_preintv(weighting.preintv_frames)
         self.weighting = weighting
+        self.mode = Mode(weighting.mode)
         self.seq_length = seq_length
         self.seed = seed
         keep = (
@@ -57,30 +64,33 @@ class SiriusSampler(Sampler[int]):
         )
         if not keep.any():
             raise SiriusDataError("the sampler has no frames: no kept episode is in the dataset")
-        unit_class = labels.data_class[keep]
-        self.weights: ClassWeights = compute_weights(unit_class, weighting)
-        self._build_frame_tables(labels)
-        positions = self._positions(labels.index[keep], dataset_index)
-        self._build_draw_tables(positions, unit_class)
-        self.num_samples = int(num_samples if num_samples is not None else keep.sum())
+        kept = labels.select(keep)
+        self.weights: ClassWeights = compute_weights(kept.data_class, weighting)
+        self._build_frame_tables(kept)
+        self._build_draw_table(kept, self._positions(kept.index, dataset_index))
+        self.num_samples = int(num_samples if num_samples is not None else len(kept))
         self._epoch = 0
         self._offset = 0
 
-    def _build_frame_tables(self, labels: FrameLabels) -> None:
-        """Class and episode end of every absolute frame index, for per-timestep weights."""
-        size = int(labels.index.max()) + 1
-        self._class_of = np.full(size, -1, dtype=np.int64)
-        self._class_of[labels.index] = labels.data_class
-        ep = labels.episode_index
+    def _build_frame_tables(self, kept: FrameLabels) -> None:
+        """Class and episode end of every absolute frame index; each kept window's weight mass."""
+        size = int(kept.index.max()) + 1
+        self._class_of = np.full(size, NUM_CLASSES, dtype=np.int64)
+        self._class_of[kept.index] = kept.data_class
+        ep = kept.episode_index
         starts = np.r_[0, np.flatnonzero(np.diff(ep)) + 1]
         ends = np.r_[starts[1:], ep.size]
-        end_index = labels.index[ends - 1] + 1
         self._episode_end = np.zeros(size, dtype=np.int64)
-        self._episode_end[labels.index] = np.repeat(end_index, ends - starts)
-        mode = Mode(self.weighting.mode)
-        w = self.weights.weight
-        table = w if mode is Mode.LOSS else (w > 0).astype(np.float64)
-        self._timestep_table = torch.as_tensor(np.r_[table, 0.0], dtype=torch.float32)
+        self._episode_end[kept.index] = np.repeat(kept.index[ends - 1] + 1, ends - starts)
+        self._class_weight = np.r_[self.weights.weight, 0.0]
+        # W(s) from running sums of frame weights within each episode (rows are episode-contiguous).
+        frame_weight = self._class_weight[kept.data_class]
+        running = np.r_[0.0, np.cumsum(frame_weight)]
+        row = np.arange(len(kept))
+        window_end = np.minimum(row + self.seq_length, np.repeat(ends, ends - starts))
+        self._mass = np.zeros(size)
+        self._mass[kept.index] = running[window_end] - running[row]
+        self._mean_mass = float(self._mass[kept.index].mean())
 
     @staticmethod
     def _positions(absolute: np.ndarray, dataset_index: np.ndarray | None) -> np.ndarray:
@@ -96,33 +106,28 @@ class SiriusSampler(Sampler[int]):
             raise SiriusDataError(f"frame index {missing} of a kept episode is not loaded in the dataset")
         return positions
 
-    def _build_draw_tables(self, positions: np.ndarray, unit_class: np.ndarray) -> None:
-        """Units grouped by class, with the cumulative class probabilities of the draw's first stage."""
-        order = np.argsort(unit_class, kind="stable")
-        self._units = positions[order]
+    def _build_draw_table(self, kept: FrameLabels, positions: np.ndarray) -> None:
+        """Cumulative draw probabilities of the kept windows: uniform (loss) or by weight mass (sampler)."""
+        self._units = positions
         self._class_of_position = np.full(int(positions.max()) + 1, -1, dtype=np.int64)
-        self._class_of_position[positions] = unit_class
-        counts = np.bincount(unit_class, minlength=NUM_CLASSES)
-        self._class_start = np.r_[0, np.cumsum(counts)[:-1]]
-        self._class_count = counts
-        if Mode(self.weighting.mode) is Mode.LOSS:
-            mass = counts.astype(np.float64)
-        else:
-            mass = counts * self.weights.weight
+        self._class_of_position[positions] = kept.data_class
+        mass = np.ones(len(kept)) if self.mode is Mode.LOSS else self._mass[kept.index]
         if mass.sum() <= 0:
             raise SiriusDataError("every class present has weight 0: nothing can be sampled")
-        self._class_cdf = np.cumsum(mass / mass.sum())
-        self._class_cdf[-1] = 1.0
+        self._cdf = np.cumsum(mass / mass.sum())
+        self._cdf[-1] = 1.0
+
+    def draw_probabilities(self) -> np.ndarray:
+        """Probability of drawing each kept window (in frame order), for tests and diagnostics."""
+        return np.diff(np.r_[0.0, self._cdf])
 
     def draw(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` unit positions drawn with ``rng`` (vectorised, O(1) per draw)."""
-        cls = np.searchsorted(self._class_cdf, rng.random(n), side="right")
-        cls = np.minimum(cls, NUM_CLASSES - 1)
-        within = (rng.random(n) * self._class_count[cls]).astype(np.int64)
-        return self._units[self._class_start[cls] + within]
+        """``n`` unit positions drawn with ``rng`` (vectorised inverse-CDF lookups)."""
+        pick = np.searchsorted(self._cdf, rng.random(n), side="right")
+        return self._units[np.minimum(pick, self._units.size - 1)]
 
     def class_of_positions(self, positions: np.ndarray) -> np.ndarray:
-        """Class codes of the units at the given dataset positions (as yielded by the sampler)."""
+        """Class codes of the first frames of the units at the given dataset positions."""
         return self._class_of_position[np.asarray(positions, dtype=np.int64)]
 
     def epoch_draws(self, epoch: int) -> np.ndarray:
@@ -142,20 +147,34 @@ class SiriusSampler(Sampler[int]):
     def __len__(self) -> int:
         return self.num_samples
 
+    def _window_classes(self, start: np.ndarray) -> np.ndarray:
+        """(B, seq_length) classes of the windows starting at absolute ``start`` (padding: NUM_CLASSES)."""
+        frames = start[:, None] + np.arange(self.seq_length)
+        valid = frames < self._episode_end[start][:, None]
+        return np.where(valid, self._class_of[np.minimum(frames, self._class_of.size - 1)], NUM_CLASSES)
+
     def timestep_weights(self, index: torch.Tensor) -> torch.Tensor:
         """Loss weights (B, seq_length) of the windows starting at absolute frame ``index``.
 
-        Loss mode: w(class at t). Sampler mode: 1 where w(class at t) > 0, else 0. Timesteps past the
-        episode end (padding) get 0.
+        Loss mode: ``w(c_t)``. Sampler mode: ``w(c_t) * mean(W) / W(s)``. Padding gets 0.
         """
         start = index.detach().cpu().numpy().astype(np.int64).reshape(-1)
-        frames = start[:, None] + np.arange(self.seq_length)
-        valid = frames < self._episode_end[start][:, None]
-        cls = np.where(valid, self._class_of[np.minimum(frames, self._class_of.size - 1)], NUM_CLASSES)
-        return self._timestep_table[torch.from_numpy(cls)]
+        weights = self._class_weight[self._window_classes(start)]
+        if self.mode is Mode.SAMPLER:
+            mass = self._mass[start][:, None]
+            weights = np.divide(weights * self._mean_mass, mass, out=np.zeros_like(weights), where=mass > 0)
+        return torch.as_tensor(weights, dtype=torch.float32)
+
+    def class_mass(self, starts: np.ndarray) -> np.ndarray:
+        """Loss-weight mass per class summed over the windows starting at absolute ``starts``."""
+        start = np.asarray(starts, dtype=np.int64).reshape(-1)
+        classes = self._window_classes(start)
+        weights = self.timestep_weights(torch.from_numpy(start)).numpy()
+        return np.bincount(classes.ravel(), weights=weights.ravel(), minlength=NUM_CLASSES + 1)[:NUM_CLASSES]
 
     def batch_class_shares(self, index: torch.Tensor) -> dict[str, float]:
-        """Share of each class among the window starts of a batch (for training logs)."""
-        cls = self._class_of[index.detach().cpu().numpy().astype(np.int64).reshape(-1)]
-        counts = np.bincount(cls, minlength=NUM_CLASSES)
-        return {name: float(c) / max(cls.size, 1) for name, c in zip(CLASS_LABELS, counts, strict=True)}
+        """Each class's share of the batch's loss-weight mass: what the loss actually sees (for logs)."""
+        mass = self.class_mass(index.detach().cpu().numpy())
+        total = mass.sum()
+        shares = mass / total if total > 0 else mass
+        return {name: float(share) for name, share in zip(CLASS_LABELS, shares, strict=True)}

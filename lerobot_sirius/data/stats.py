@@ -9,10 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
-from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES
+from lerobot_sirius.data.labels import CLASS_LABELS
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.data.sampler import SiriusSampler
 from lerobot_sirius.data.weighting import WeightingConfig, compute_weights
@@ -25,6 +23,8 @@ class SamplerDrawsConfig:
     # Number of sampler draws for the empirical class shares (0: skip).
     draws: int = 0
     seed: int = 0
+    # Window length of the sampled units (a policy's seq_length; 1: single frames).
+    seq_length: int = 1
 
 
 @dataclass
@@ -37,20 +37,27 @@ class StatsConfig:
 
 
 def sampled_shares(labels: FrameLabels, cfg: StatsConfig) -> dict[str, float]:
-    """Empirical class shares of ``cfg.sampler.draws`` draws of the Sirius sampler."""
-    sampler = SiriusSampler(labels, cfg.weighting, seed=cfg.sampler.seed, num_samples=cfg.sampler.draws)
-    classes = np.asarray(sampler.class_of_positions(sampler.epoch_draws(0)))
-    counts = np.bincount(classes, minlength=NUM_CLASSES)
-    return {name: float(c) / cfg.sampler.draws for name, c in zip(CLASS_LABELS, counts, strict=True)}
+    """Each class's share of the loss-weight mass over ``cfg.sampler.draws`` draws of the Sirius sampler."""
+    sampler = SiriusSampler(
+        labels,
+        cfg.weighting,
+        seq_length=cfg.sampler.seq_length,
+        seed=cfg.sampler.seed,
+        num_samples=cfg.sampler.draws,
+    )
+    mass = sampler.class_mass(sampler.epoch_draws(0))
+    return {name: float(m) / mass.sum() for name, m in zip(CLASS_LABELS, mass, strict=True)}
 
 
 def summarize(labels: FrameLabels, weighting: WeightingConfig) -> dict:
     """Frames, episodes, per-class weights and workload of a set of frames."""
     episodes = EpisodeTable.from_labels(labels)
+    weights = compute_weights(labels.data_class, weighting)
     return {
         "frames": len(labels),
         "episodes": len(episodes),
-        "classes": compute_weights(labels.data_class, weighting).as_dict(),
+        "classes": weights.as_dict(),
+        "warnings": weights.warnings(),
         "workload": workload(episodes).as_dict(),
     }
 

@@ -73,6 +73,29 @@ class ClassWeights:
     target: np.ndarray
     weight: np.ndarray
 
+    def unlearned_classes(self) -> list[DataClass]:
+        """Classes that have frames but target 0 although no flag asked for it: never learned from.
+
+        PREINTV is left out: its target is a flag of its own (``--weighting.p_preintv``, 0 by default).
+        """
+        return [
+            c for c in DataClass if c is not DataClass.PREINTV and self.counts[c] > 0 and self.target[c] == 0
+        ]
+
+    def warnings(self) -> list[str]:
+        """One line per class whose frames get no weight, with the reason, for logs and ``stats``."""
+        lines = []
+        for c in self.unlearned_classes():
+            why = ""
+            if c is DataClass.ROBOT:
+                why = (
+                    f" (the DEMO share {self.share[DataClass.DEMO]:.2f} leaves nothing for ROBOT after "
+                    "P*(intv) and P*(preintv); record more deployment data or lower --weighting.p_intv)"
+                )
+            frames = int(self.counts[c])
+            lines.append(f"class {c.label}: {frames} frames get weight 0 and are never learned{why}")
+        return lines
+
     def as_dict(self) -> dict[str, dict[str, float]]:
         return {
             c.label: {

@@ -33,6 +33,9 @@ class RecordDatasetConfig:
     episode_time_s: float = 60.0
     reset_time_s: float = 10.0
     image_writer_threads: int = 4
+    # Save episodes that end without success; false drops them (the paper trains on successful team
+    # episodes only) and counts them in the summary's ``dropped_failed``.
+    keep_failed: bool = True
 
     def resolve_root(self) -> Path:
         return resolve_root(self.root, self.repo_id)
@@ -80,6 +83,9 @@ class RecordConfig:
     seed: int = 0
     # Pace the loop at the dataset fps; default: yes, unless the operator is simulated.
     realtime: bool | None = None
+    # Append one JSON line per finished episode attempt (seed, saved, success, frames, interventions,
+    # the operator's trace) to this file; a resumed session continues its seeds from it.
+    outcomes_log: Path | None = None
 
     def __post_init__(self) -> None:
         if (self.env is None) == (self.robot is None):

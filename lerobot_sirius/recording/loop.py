@@ -11,11 +11,11 @@ calls it); it returns a summary dict.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -154,20 +154,31 @@ class Session:
     interrupts: InterruptGuard
     keys: dict[str, bool] = field(default_factory=dict)
     step: int = 0
-    # Called at every episode start; a different folder swaps the deployed policy (rounds, parallel mode).
-    policy_source: Callable[[], Path] | None = None
-    # Policy folder used by each saved episode, in order.
-    episode_policies: list[str] = field(default_factory=list)
+    # Episodes attempted so far in this dataset (saved, dropped as failed, or re-recorded); episode
+    # attempt ``a`` resets the world with seed ``cfg.seed + a``.
+    attempts: int = 0
 
-    def refresh_policy(self) -> None:
-        """Load the policy ``policy_source`` names now, if it is not the one deployed."""
-        if self.policy_source is None:
+    def log_outcome(self, outcome: EpisodeOutcome, saved: bool) -> None:
+        """One JSON line per finished attempt in ``--outcomes_log`` (with the operator's trace)."""
+        if self.cfg.outcomes_log is None:
             return
-        path = Path(self.policy_source())
-        if self.policy is None or Path(self.policy.config.pretrained_path) != path:
-            policy = LoadedPolicy(path, self.cfg.policy.device)
-            policy.check_features(self.features)
-            self.policy = policy
+        record = {
+            "attempt": self.attempts,
+            "seed": self.cfg.seed + self.attempts,
+            "saved": saved,
+            "success": bool(outcome.success),
+            "reason": outcome.reason,
+            "frames": outcome.frames,
+            "intv_frames": outcome.intv_frames,
+            "policy": None if self.policy is None else str(self.policy.path),
+        }
+        trace = getattr(self.teleop, "trace", None)
+        if callable(trace):
+            record["operator"] = trace().to_dict()
+        path = Path(self.cfg.outcomes_log)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a") as f:
+            f.write(json.dumps(record) + "\n")
 
     @property
     def episodic(self) -> bool:
@@ -209,7 +220,7 @@ def end_reason(s: Session, events: set[EpisodeEvent], keys: set[str], streak: in
 
 def run_episode(s: Session, episode: int) -> EpisodeOutcome:
     """Run one episode into the dataset's buffer (saving is the caller's decision)."""
-    seed = s.cfg.seed + episode
+    seed = s.cfg.seed + s.attempts
     if s.episodic:
         s.robot.reset_episode(seed)
     s.teleop.reset_episode(seed)
@@ -268,6 +279,14 @@ def wait_for_reset(s: Session) -> None:
         time.sleep(1.0 / s.cfg.dataset.fps)
 
 
+def previous_attempts(cfg: RecordConfig, writer: RoundWriter) -> int:
+    """Attempts made before this session: lines of ``--outcomes_log``, else the saved episodes."""
+    log = cfg.outcomes_log
+    if log is not None and Path(log).is_file():
+        return sum(1 for line in Path(log).read_text().splitlines() if line.strip())
+    return writer.num_episodes
+
+
 def round_intv_frames(root: Path, round_index: int) -> int:
     """INTV frames already in the dataset for this round (non-zero when resuming)."""
     try:
@@ -324,7 +343,7 @@ def summarize(s: Session, saved: list[int], stopped_by: str, discarded: int, suc
         "successes": successes,
         "discarded": discarded,
         "stopped_by": stopped_by,
-        "episode_policies": s.episode_policies,
+        "policy": None if s.policy is None else str(s.policy.path),
         **s.rate.summary(),
     }
 
@@ -333,28 +352,36 @@ def record_episodes(s: Session) -> dict:
     """Record until ``num_episodes`` are saved, the stop rule fires, or the operator or a signal stops."""
     cfg = s.cfg
     saved: list[int] = []
-    discarded = successes = 0
+    discarded = dropped = successes = 0
     save_s = 0.0
     intv_total = round_intv_frames(s.writer.root, s.writer.round_index)
     stopped_by = "num_episodes"
     progress = tqdm(total=cfg.dataset.num_episodes, desc=f"round {s.writer.round_index}", unit="episode")
     while len(saved) < cfg.dataset.num_episodes:
-        s.refresh_policy()
         outcome = run_episode(s, s.writer.num_episodes)
-        if outcome.reason not in SAVED_REASONS:
+        if outcome.reason == "interrupt":
             s.writer.discard()
             discarded += 1
-            if outcome.reason == "interrupt":
-                stopped_by = s.interrupts.signal_name or "interrupt"
-                break
+            stopped_by = s.interrupts.signal_name or "interrupt"
+            break
+        keep = outcome.reason in SAVED_REASONS and (outcome.success or cfg.dataset.keep_failed)
+        s.log_outcome(outcome, saved=keep)
+        s.attempts += 1
+        if not keep:
+            s.writer.discard()
+            if outcome.reason in SAVED_REASONS:
+                dropped += 1
+                if dropped > cfg.dataset.num_episodes:
+                    stopped_by = "too_many_failures"
+                    break
+            else:
+                discarded += 1
             wait_for_reset(s)
             continue
         if outcome.reason in ("success", "failure"):
             s.writer.mark_outcome(outcome.reason == "success")
         save_start = time.perf_counter()
         saved.append(s.writer.save())
-        if s.policy is not None:
-            s.episode_policies.append(str(s.policy.config.pretrained_path))
         save_s += time.perf_counter() - save_start
         successes += outcome.success
         intv_total += outcome.intv_frames
@@ -373,17 +400,14 @@ def record_episodes(s: Session) -> dict:
             wait_for_reset(s)
     progress.close()
     summary = summarize(s, saved, stopped_by, discarded, successes)
+    summary["dropped_failed"] = dropped
     summary["round_intv_frames"] = intv_total
     summary["save_ms_per_episode"] = 1e3 * save_s / max(len(saved), 1)
     return summary
 
 
-def record(cfg: RecordConfig, policy_source: Callable[[], Path] | None = None) -> dict:
-    """Record one session as configured; returns the summary (see ``summarize``).
-
-    ``policy_source`` (deployment only) is asked for the policy folder at every episode start, so a
-    long deployment can switch to a newer policy between episodes.
-    """
+def record(cfg: RecordConfig) -> dict:
+    """Record one session as configured; returns the summary (see ``summarize``)."""
     policy = LoadedPolicy(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
     robot = make_robot(cfg)
     features = robot_features(robot, cfg.dataset.video)
@@ -405,7 +429,8 @@ def record(cfg: RecordConfig, policy_source: Callable[[], Path] | None = None) -
         with InterruptGuard() as interrupts:
             session = Session(
                 cfg, robot, teleop, policy, writer, features, episode_task(cfg, robot),
-                RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys, policy_source=policy_source,
+                RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys,
+                attempts=previous_attempts(cfg, writer),
             )  # fmt: skip
             return record_episodes(session)
     finally:

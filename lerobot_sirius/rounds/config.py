@@ -17,6 +17,18 @@ from lerobot_sirius.teleop.config import GatedTeleopConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 
 
+class Protocol(StrEnum):
+    """How deployment and learning alternate; both are the paper's (docs/architecture.md, "Protocols").
+
+    ``rounds``: the protocol of the paper's experiments. Round r is deployed with pi_r until its INTV
+    frames reach the target, then pi_(r+1) is trained on the memory. ``parallel``: the paper's
+    Algorithm 1. Round r+1 is collected by pi_r while pi_(r+1) trains on the memory after round r.
+    """
+
+    ROUNDS = "rounds"
+    PARALLEL = "parallel"
+
+
 class Method(StrEnum):
     """Learning method of the run: Sirius weights, IWR weights, or plain BC-RNN (uniform weights)."""
 
@@ -66,19 +78,52 @@ class RoundsTrainConfig:
     save_freq: int = 1000
     log_freq: int = 200
     seed: int = 1000
-    # Start pi_(k+1) from pi_k's weights (faster rounds); false trains every policy from scratch.
-    init_from_previous: bool = True
+    # Start pi_(k+1) from pi_k's weights (faster rounds). The paper (Algorithm 1) trains every
+    # policy from a fresh initialisation, the default.
+    init_from_previous: bool = False
     # Steps of the policies started from their predecessor's weights (None: ``steps``).
     finetune_steps: int | None = None
+    # Observation features of the policy (``train --inputs``); default: all but the object state
+    # when cameras are used.
+    inputs: list[str] | None = None
+
+
+class CheckpointChoice(StrEnum):
+    """Which checkpoints of each policy are evaluated: the last one, or every saved one."""
+
+    LAST = "last"
+    ALL = "all"
 
 
 @dataclass
 class RoundsEvalConfig:
-    """Autonomous success of every policy: N seeded trials of the policy alone."""
+    """Autonomous success of every policy: seeded trials of the policy alone.
 
-    n_episodes: int = 20
+    With ``checkpoints: all`` (the paper's protocol) every saved checkpoint is tried on
+    ``selection_episodes`` trials from ``selection_seed``; the ``top_k`` best are then evaluated on
+    ``n_episodes`` other trials from ``seed``, which give the reported success (the best checkpoint's,
+    and the mean of the top k), and the best one is deployed in the next round. Choosing and reporting
+    on the same trials would bias the reported success upwards. With ``last``, only the last
+    checkpoint is evaluated, on the ``n_episodes`` report trials.
+    """
+
+    n_episodes: int = 50
     n_workers: int = 2
     seed: int = 100_000
+    checkpoints: str = CheckpointChoice.LAST.value
+    selection_episodes: int = 20
+    selection_seed: int = 200_000
+    top_k: int = 3
+
+    def __post_init__(self) -> None:
+        check_choice(self.checkpoints, list(CheckpointChoice), "--eval.checkpoints")
+        for name in ("n_episodes", "n_workers", "selection_episodes", "top_k"):
+            if getattr(self, name) < 1:
+                raise SiriusDataError(f"--eval.{name}={getattr(self, name)} must be at least 1")
+        report = range(self.seed, self.seed + self.n_episodes)
+        select = range(self.selection_seed, self.selection_seed + self.selection_episodes)
+        if self.checkpoints == CheckpointChoice.ALL and set(report) & set(select):
+            raise SiriusDataError("--eval.seed and --eval.selection_seed ranges overlap: pick disjoint seeds")
 
 
 @dataclass
@@ -122,8 +167,7 @@ class RoundsConfig:
     eval: RoundsEvalConfig = field(default_factory=RoundsEvalConfig)
     data: DataSourceConfig = field(default_factory=DataSourceConfig)
     pace: PaceConfig = field(default_factory=PaceConfig)
-    # Deploy round r+1 while pi_(r+1) trains (the paper's algorithm); false runs them one after the other.
-    parallel: bool = True
+    protocol: str = Protocol.ROUNDS.value
     # Episode k of round r resets the world with seed + 10_000 * r + k.
     seed: int = 0
     # Write a rerun recording of every round's timelines, workload and rollouts.
@@ -134,6 +178,7 @@ class RoundsConfig:
 
     def __post_init__(self) -> None:
         check_choice(self.method, list(Method), "--method")
+        check_choice(self.protocol, list(Protocol), "--protocol")
         if self.rounds < 0:
             raise SiriusDataError(f"--rounds={self.rounds} must be >= 0")
         self.weighting.scheme = METHOD_SCHEMES[Method(self.method)].value

@@ -24,6 +24,11 @@ class RunLayout:
         """Round ``r``'s recorded dataset (round 0: the warm-start demonstrations)."""
         return self.root / "rounds" / f"round_{r:03d}"
 
+    def outcomes(self, r: int) -> Path:
+        """One JSON line per episode attempt of round ``r``, dropped failures and the operator's trace
+        included (``record --outcomes_log``)."""
+        return self.root / "rounds" / f"round_{r:03d}.outcomes.jsonl"
+
     def memory(self, r: int) -> Path:
         """The memory after round ``r``: kept episodes of rounds 0..r, as one dataset."""
         return self.root / "memory" / f"round_{r:03d}"
@@ -35,6 +40,18 @@ class RunLayout:
     def policy(self, k: int) -> Path:
         """The final ``pretrained_model`` folder of pi_k."""
         return self.policy_run(k) / CHECKPOINTS_DIR / LAST_CHECKPOINT_LINK / PRETRAINED_MODEL_DIR
+
+    def checkpoints(self, k: int) -> list[Path]:
+        """Every saved ``pretrained_model`` folder of pi_k, in step order."""
+        steps = sorted(p for p in (self.policy_run(k) / CHECKPOINTS_DIR).iterdir() if p.name.isdigit())
+        return [p / PRETRAINED_MODEL_DIR for p in steps]
+
+    def deployed_policy(self, k: int) -> Path:
+        """The checkpoint of pi_k that its evaluation chose (the last one before it is evaluated)."""
+        marker = self.marker(f"eval_policy_{k:03d}")
+        if marker.is_file():
+            return Path(json.loads(marker.read_text())["deployed"])
+        return self.policy(k)
 
     def eval_result(self, k: int) -> Path:
         return self.root / "eval" / f"policy_{k:03d}.json"

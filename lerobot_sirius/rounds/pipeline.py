@@ -1,11 +1,16 @@
-"""The deployment-learning loop of the paper (Algorithm 1), and what it reports.
+"""The deployment-learning loop of the paper, under either of its two protocols, and what it reports.
 
-Warm start: demos (round 0) -> memory 0 -> pi_1. Then, for r = 1..R: deploy into round r, add it to
-the memory (evicting to capacity) and train pi_(r+1) on memory r. In parallel mode, as in the paper,
-round r+1 is deployed while pi_(r+1) trains on memory r; each deployment episode uses the newest
-policy finished by then (pi_r at first, pi_(r+1) as soon as it is ready). Sequential mode trains
-first and deploys pi_(r+1) afterwards. With ``--data.from`` the round datasets of another run are
-reused (nothing is recorded), so several methods can be compared on the same deployment data.
+Warm start: demos (round 0) -> memory 0 -> pi_1. Then, for r = 1..R, round r is deployed with the
+operator, joins the memory (evicted to capacity), and pi_(r+1) is trained on memory r.
+
+- ``rounds`` (the paper's experiments): round r is collected by pi_r, so each round waits for the
+  policy of the round before.
+- ``parallel`` (the paper's Algorithm 1): round r+1 is collected by pi_r while pi_(r+1) trains on
+  memory r, in two processes; the deployed policy never changes within a round.
+
+Each round deploys the checkpoint that its policy's evaluation chose. With ``--data.from`` the round
+datasets of another run are reused (nothing is recorded), so several methods can be compared on the
+same deployment data.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from lerobot_sirius.data.workload import workload
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import DatasetRef
 from lerobot_sirius.rounds import stages
-from lerobot_sirius.rounds.config import RoundsConfig
+from lerobot_sirius.rounds.config import Protocol, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.report import (
     RoundResult,
@@ -54,6 +59,7 @@ def run_rounds(cfg: RoundsConfig) -> list[RoundResult]:
     source = RunLayout(Path(cfg.source_dir)) if cfg.source_dir is not None else layout
     start = time.perf_counter()
     stages.limit_threads(cfg)
+    parallel = cfg.protocol == Protocol.PARALLEL
     if source is layout:
         stages.ensure_demos(cfg, layout)
     elif not source.done(stages.record_stage(0)):
@@ -64,16 +70,15 @@ def run_rounds(cfg: RoundsConfig) -> list[RoundResult]:
         if source is not layout:
             if not source.done(stages.record_stage(r)):
                 raise SiriusDataError(f"--data.from={source.root}: round {r} is not finished there")
-        elif cfg.parallel and r > 1:
-            # Round r deploys while pi_r trains on memory r-1 (the paper's parallel loop).
-            run_in_parallel(
-                [(stages.ensure_deployment, (cfg, layout, r, r)), (stages.train_and_eval, (cfg, layout, r))]
-            )
+        elif parallel and r > 1:
+            # Algorithm 1: round r is collected by pi_(r-1) while pi_r trains on memory r-1.
+            deploy = (stages.ensure_deployment, (cfg, layout, r, r - 1))
+            run_in_parallel([deploy, (stages.train_and_eval, (cfg, layout, r))])
         else:
             stages.ensure_deployment(cfg, layout, r, r)
         stages.ensure_memory(cfg, layout, r, source)
-        if not (cfg.parallel and source is layout and r < cfg.rounds):
-            # In parallel mode pi_(r+1) trains next to round r+1's deployment instead.
+        if not (parallel and source is layout and r < cfg.rounds):
+            # Under Algorithm 1, pi_(r+1) trains next to round r+1's deployment instead.
             stages.train_and_eval(cfg, layout, r + 1)
     rows = collect_results(cfg, layout, source)
     write_reports(cfg, layout, source, rows, time.perf_counter() - start)
@@ -94,8 +99,11 @@ def collect_results(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> 
             policy=f"policy_{k:03d}",
             success_rate=evaluation["success_rate"],
             success_ci=tuple(evaluation["success_ci95"]),
-            eval_episodes=cfg.eval.n_episodes,
-            team_success_rate=work.team_success_rate if work else None,
+            eval_episodes=evaluation["eval_episodes"],
+            top_k_mean=evaluation["top_k_mean"],
+            team_success_rate=deployed.get("team_success_rate") if work else None,
+            attempts=deployed.get("attempts", 0),
+            dropped_failed=deployed.get("dropped_failed", 0),
             intervention_ratio=work.intervention_ratio if work else None,
             intervention_frequency=work.intervention_frequency if work else None,
             mean_intervention_length=work.mean_intervention_length if work else None,
@@ -106,7 +114,7 @@ def collect_results(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> 
             class_shares=memory["class_shares"],
             train_time_s=layout.info(stages.train_stage(k))["train_time_s"],
             deploy_time_s=deployed.get("time_s", 0.0),
-            deployed_policies=deployed.get("deployed_policies", []),
+            deployed_policy=deployed.get("deployed_policy"),
         ))  # fmt: skip
     return rows
 
@@ -116,7 +124,10 @@ def write_reports(
 ) -> None:
     """``results.json``, the plots, the first/last round timelines and the rerun recording."""
     write_results(layout.results, rows, {
-        "method": cfg.method, "task": cfg.env.task, "num_rounds": cfg.rounds, "parallel": cfg.parallel,
+        "method": cfg.method, "task": cfg.env.task, "num_rounds": cfg.rounds, "protocol": cfg.protocol,
+        "eval": {"checkpoints": cfg.eval.checkpoints, "report_trials": cfg.eval.n_episodes,
+                 "report_seed": cfg.eval.seed, "selection_trials": cfg.eval.selection_episodes,
+                 "selection_seed": cfg.eval.selection_seed, "top_k": cfg.eval.top_k},
         "memory": {"capacity": cfg.memory.capacity, "strategy": cfg.memory.strategy},
         "data_from": None if source is layout else str(source.root), "wall_s": wall_s,
     })  # fmt: skip

@@ -21,12 +21,17 @@ from lerobot_sirius.formatting import format_table
 class RoundResult:
     round: int
     policy: str
-    # Autonomous success of the policy trained after this round: rate, 95 % CI, trials.
+    # Autonomous success of the policy trained after this round, on the report trials: the chosen
+    # checkpoint's rate and 95 % CI, the number of trials, and the mean over the top-k checkpoints.
     success_rate: float
     success_ci: tuple[float, float]
     eval_episodes: int
-    # Workload of this round's deployment (None for round 0).
+    top_k_mean: float
+    # Workload of this round's deployment (None for round 0). Team success counts every attempt,
+    # the failed ones that were dropped from the data included.
     team_success_rate: float | None
+    attempts: int
+    dropped_failed: int
     intervention_ratio: float | None
     intervention_frequency: float | None
     mean_intervention_length: float | None
@@ -38,7 +43,8 @@ class RoundResult:
     class_shares: dict[str, float] = field(default_factory=dict)
     train_time_s: float = 0.0
     deploy_time_s: float = 0.0
-    deployed_policies: list[str] = field(default_factory=list)
+    # The policy that collected this round (pi_r under the rounds protocol, pi_(r-1) under parallel).
+    deployed_policy: str | None = None
 
 
 RESULT_FIELDS = tuple(RoundResult.__dataclass_fields__)
@@ -58,6 +64,7 @@ def results_table(rows: list[RoundResult]) -> str:
         "success",
         "95% CI",
         "team success",
+        "dropped",
         "intv ratio",
         "intv freq",
         "intv len",
@@ -72,6 +79,7 @@ def results_table(rows: list[RoundResult]) -> str:
             r.success_rate,
             f"{r.success_ci[0]:.2f}-{r.success_ci[1]:.2f}",
             r.team_success_rate,
+            r.dropped_failed if r.round > 0 else None,
             r.intervention_ratio,
             r.intervention_frequency,
             r.mean_intervention_length,

@@ -1,6 +1,6 @@
 """The stages of a rounds run, each resumable and marked finished only when its outputs are complete.
 
-Stages are top-level functions of picklable arguments so that the parallel mode can run them in
+Stages are top-level functions of picklable arguments so that the parallel protocol can run them in
 spawned worker processes.
 """
 
@@ -13,6 +13,7 @@ import shutil
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 from lerobot.configs.policies import PreTrainedConfig
 
@@ -25,7 +26,7 @@ from lerobot_sirius.evaluation import evaluate
 from lerobot_sirius.recording.config import RecordConfig, RecordDatasetConfig, StopConfig
 from lerobot_sirius.recording.loop import record
 from lerobot_sirius.references import PolicyRef, local_repo_id
-from lerobot_sirius.rounds.config import RoundsConfig
+from lerobot_sirius.rounds.config import CheckpointChoice, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
@@ -59,12 +60,13 @@ def recorded_episodes(root: Path) -> int:
 
 
 def record_config(
-    cfg: RoundsConfig, root: Path, r: int, episodes: int, policy: Path | None, stop_intv: int | None
+    cfg: RoundsConfig, layout: RunLayout, r: int, episodes: int, policy: Path | None, stop_intv: int | None
 ) -> RecordConfig:
-    """A ``lerobot-sirius record`` session appending to round ``r``'s dataset."""
+    """A ``lerobot-sirius record`` session appending to round ``r``'s dataset; failures are dropped."""
     teleop = dataclasses.replace(cfg.teleop)
     if hasattr(teleop, "task"):
         teleop.task = cfg.env.task
+    root = layout.round_dataset(r)
     return RecordConfig(
         env=cfg.env,
         teleop=teleop,
@@ -76,11 +78,27 @@ def record_config(
             round=r,
             fps=cfg.env.fps,
             video=bool(cfg.env.cameras),
+            keep_failed=False,
         ),
         stop=StopConfig(intv_frames=stop_intv),
         resume=root.exists(),
         seed=cfg.seed + ROUND_SEED_STRIDE * r,
+        outcomes_log=layout.outcomes(r),
     )
+
+
+def attempts_info(layout: RunLayout, r: int) -> dict:
+    """Attempts of round ``r`` from its outcomes log: how many, how many succeeded, how many dropped."""
+    path = layout.outcomes(r)
+    text = path.read_text() if path.exists() else ""
+    lines = [json.loads(line) for line in text.splitlines() if line.strip()]
+    successes = sum(bool(e["success"]) for e in lines)
+    return {
+        "attempts": len(lines),
+        "team_successes": successes,
+        "team_success_rate": successes / len(lines) if lines else None,
+        "dropped_failed": sum(not e["saved"] and e["reason"] != "rerecord" for e in lines),
+    }
 
 
 def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
@@ -95,13 +113,16 @@ def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
     else:
         missing = cfg.warm_start.num_demos - recorded_episodes(root)
         if missing > 0:
-            record(record_config(cfg, root, 0, missing, None, None))
+            summary = record(record_config(cfg, layout, 0, missing, None, None))
+            if recorded_episodes(root) < cfg.warm_start.num_demos:
+                raise SiriusDataError(f"round 0: recording stopped early ({summary['stopped_by']})")
     episodes = read_episodes(root)
     layout.finish(
         stage,
         {
             "episodes": len(episodes),
             "frames": int(episodes.length.sum()),
+            **attempts_info(layout, 0),
             "time_s": time.perf_counter() - start,
         },
     )
@@ -114,34 +135,32 @@ def deployment_target(cfg: RoundsConfig, layout: RunLayout) -> int | None:
     return max(1, math.ceil(cfg.deployment.intv_fraction * layout.info(record_stage(0))["frames"]))
 
 
-def round_finished(cfg: RoundsConfig, root: Path, r: int, target: int | None) -> bool:
-    """Whether round ``r`` has reached its INTV target, its episode count, or the episode cap."""
+def round_finished(cfg: RoundsConfig, root: Path, target: int | None) -> bool:
+    """Whether a round has reached its INTV target, its episode count, or the episode cap.
+
+    Only saved episodes count, and a round saves only successful ones: a failed team episode
+    neither enters the data nor counts towards the target.
+    """
     n = recorded_episodes(root)
     if n >= (cfg.deployment.num_episodes or cfg.deployment.max_episodes):
         return True
     return target is not None and n > 0 and int(read_episodes(root).intv_frames.sum()) >= target
 
 
-def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, up_to: int) -> None:
-    """Deploy into round ``r`` with the operator; each episode runs the newest finished pi_k (k <= up_to)."""
+def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, k: int) -> None:
+    """Deploy pi_k (the checkpoint its evaluation chose) with the operator into round ``r``."""
     stage, root = record_stage(r), layout.round_dataset(r)
     if layout.done(stage):
         return
     limit_threads(cfg)
     target = deployment_target(cfg, layout)
     cap = cfg.deployment.num_episodes or cfg.deployment.max_episodes
+    policy = layout.deployed_policy(k)
     start = time.perf_counter()
-    if not round_finished(cfg, root, r, target):
-
-        def newest() -> Path:
-            return layout.policy(layout.newest_policy(up_to))
-
-        summary = record(record_config(cfg, root, r, cap - recorded_episodes(root), newest(), target), newest)
-        if not round_finished(cfg, root, r, target):
+    if not round_finished(cfg, root, target):
+        summary = record(record_config(cfg, layout, r, cap - recorded_episodes(root), policy, target))
+        if not round_finished(cfg, root, target):
             raise SiriusDataError(f"round {r}: recording stopped early ({summary['stopped_by']})")
-        used = [Path(p).parents[2].name for p in summary["episode_policies"]]
-    else:
-        used = []
     episodes = read_episodes(root)
     layout.finish(
         stage,
@@ -150,7 +169,9 @@ def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, up_to: int) 
             "frames": int(episodes.length.sum()),
             "intv_frames": int(episodes.intv_frames.sum()),
             "target_intv_frames": target,
-            "deployed_policies": used,
+            "deployed_policy": f"policy_{k:03d}",
+            "deployed_checkpoint": str(policy),
+            **attempts_info(layout, r),
             "time_s": time.perf_counter() - start,
         },
     )
@@ -182,7 +203,7 @@ def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: Run
 def policy_config(cfg: RoundsConfig, layout: RunLayout, k: int) -> PreTrainedConfig:
     """pi_k's config: fresh from the run's policy config, or pi_(k-1)'s weights to fine-tune."""
     if k > 1 and cfg.train.init_from_previous:
-        previous = layout.policy(k - 1)
+        previous = layout.deployed_policy(k - 1)
         policy_cfg = PreTrainedConfig.from_pretrained(previous)
         policy_cfg.pretrained_path = previous
         return policy_cfg
@@ -214,33 +235,77 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         resume=resume,
         save_freq=cfg.train.save_freq,
         log_freq=cfg.train.log_freq,
+        inputs=cfg.train.inputs,
     )
     start = time.perf_counter()
     train(train_cfg)
     layout.finish(stage, {"steps": steps, "train_time_s": time.perf_counter() - start, "resumed": resume})
 
 
-def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
-    """Autonomous success of pi_k: ``eval.n_episodes`` seeded trials of the policy alone."""
-    stage = eval_stage(k)
-    if layout.done(stage):
-        return
-    result = evaluate(
+def evaluate_policy(cfg: RoundsConfig, path: Path, n_episodes: int, seed: int) -> dict:
+    """``n_episodes`` seeded trials (from ``seed``) of one checkpoint alone in the run's environment."""
+    return evaluate(
         task=cfg.env.task,
-        policy_path=layout.policy(k),
-        n_episodes=cfg.eval.n_episodes,
+        policy_path=path,
+        n_episodes=n_episodes,
         n_workers=cfg.eval.n_workers,
-        seed=cfg.eval.seed,
+        seed=seed,
         horizon=cfg.env.episode_length,
         cameras=tuple(cfg.env.cameras),
         image_size=cfg.env.image_size,
         device=cfg.policy.device or "cpu",
         progress=True,
     )
+
+
+def select_checkpoints(cfg: RoundsConfig, layout: RunLayout, k: int) -> tuple[list[Path], list[dict]]:
+    """The checkpoints to report on, best first, and the selection trials that ranked them.
+
+    Ties keep the later checkpoint first (it has trained longer).
+    """
+    if cfg.eval.checkpoints == CheckpointChoice.LAST:
+        return [layout.policy(k)], []
+    trials, seed = cfg.eval.selection_episodes, cfg.eval.selection_seed
+    scored = [
+        {"checkpoint": str(path), **evaluate_policy(cfg, path, trials, seed)}
+        for path in layout.checkpoints(k)
+    ]
+    ranked = sorted(enumerate(scored), key=lambda item: (item[1]["success_rate"], item[0]), reverse=True)
+    return [Path(entry["checkpoint"]) for _, entry in ranked[: cfg.eval.top_k]], scored
+
+
+def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
+    """Autonomous success of pi_k on the report trials, and the checkpoint the next round deploys.
+
+    See ``RoundsEvalConfig`` for the protocol: selection and report use disjoint seeds.
+    """
+    stage = eval_stage(k)
+    if layout.done(stage):
+        return
+    chosen, selection = select_checkpoints(cfg, layout, k)
+    reports = [
+        {"checkpoint": str(path), **evaluate_policy(cfg, path, cfg.eval.n_episodes, cfg.eval.seed)}
+        for path in chosen
+    ]
+    best = reports[0]
+    top_mean = float(np.mean([r["success_rate"] for r in reports]))
+    result = {"protocol": cfg.eval.checkpoints, "selection": selection, "report": reports}
     path = layout.eval_result(k)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2))
-    layout.finish(stage, {"success_rate": result["success_rate"], "success_ci95": result["success_ci95"]})
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(result, indent=2))
+    tmp.replace(path)
+    layout.finish(
+        stage,
+        {
+            "success_rate": best["success_rate"],
+            "success_ci95": best["success_ci95"],
+            "top_k_mean": top_mean,
+            "top_k": len(reports),
+            "eval_episodes": cfg.eval.n_episodes,
+            "deployed": best["checkpoint"],
+        },
+    )
 
 
 def train_and_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
