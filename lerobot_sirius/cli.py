@@ -13,6 +13,7 @@ from draccus.utils import ParsingError
 
 from lerobot_sirius.console import setup_console, split_verbose
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.stopping import Interrupted, resume_hint, stop_on_signals
 
 COMMANDS: dict[str, str] = {
     "stats": "class counts, P(c), P*(c), w(c) and workload metrics of a dataset",
@@ -60,9 +61,19 @@ def main(argv: list[str] | None = None) -> int:
     setup_console(verbose)
     module = importlib.import_module(f"lerobot_sirius.commands.{name}")
     try:
-        return int(module.main(rest) or 0)
+        with stop_on_signals():
+            return int(module.main(rest) or 0)
+    except Interrupted as stop:
+        print(resume_hint(name, stop), file=sys.stderr)
+        return stop.exit_code
     except (SiriusDataError, ParsingError) as err:
         print(f"lerobot-sirius {name}: error: {root_cause(err)}", file=sys.stderr)
+        return 1
+    except OSError as err:
+        if verbose or err.filename is None:
+            raise
+        print(f"lerobot-sirius {name}: error: {err.filename}: {err.strerror or err} (the data there is "
+              "damaged or incomplete; --verbose shows where it was read)", file=sys.stderr)  # fmt: skip
         return 1
 
 

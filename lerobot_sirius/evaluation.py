@@ -9,7 +9,6 @@ policy itself is loaded by :mod:`lerobot_sirius.policy_loading`, with LeRobot's 
 
 from __future__ import annotations
 
-import concurrent.futures as futures
 import math
 import multiprocessing
 import time
@@ -25,6 +24,7 @@ from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.experts.style import ExpertStyleConfig
 from lerobot_sirius.policy_loading import check_policy_path
 from lerobot_sirius.references import PolicyRef
+from lerobot_sirius.stopping import worker_signals
 
 EXPERT = "expert"
 Z_95 = 1.959964  # two-sided 95 % normal quantile, for the Wilson interval
@@ -132,6 +132,12 @@ def _init_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
     _WORKER["actor"] = make_actor(env_cfg.task, policy)
 
 
+def _init_pool_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
+    """A pool worker: the parent handles Ctrl-C and stops the pool; then build env and actor."""
+    worker_signals()
+    _init_worker(env_cfg, policy)
+
+
 def run_episode(seed: int) -> EpisodeResult:
     """One episode in this worker's environment, until success or the horizon."""
     env, actor = _WORKER["env"], _WORKER["actor"]
@@ -195,9 +201,15 @@ def run_eval(cfg: EvalCommandConfig, progress: bool = True) -> dict:
             _WORKER.clear()
     else:
         context = multiprocessing.get_context("spawn")  # OpenGL and torch state must not be forked
-        with futures.ProcessPoolExecutor(workers, context, _init_worker, (cfg.env, cfg.policy)) as pool:
-            jobs = [pool.submit(run_episode, seed) for seed in seeds]
-            results = [job.result() for job in tqdm(futures.as_completed(jobs), **bar)]
+        pool = context.Pool(workers, _init_pool_worker, (cfg.env, cfg.policy))
+        try:
+            results = list(tqdm(pool.imap_unordered(run_episode, seeds), **bar))
+        except BaseException:
+            pool.terminate()  # an interruption or a failed episode stops every worker at once
+            raise
+        finally:
+            pool.close()
+            pool.join()
     return summarise(results, cfg, time.perf_counter() - start)
 
 

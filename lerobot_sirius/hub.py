@@ -155,15 +155,7 @@ def push_dataset(
     api = HfApi(token=token)
     ignore = ["images/", *([] if push_videos else ["videos/"])]
     with hub_errors(repo_id, "dataset", branch):
-        url = ensure_repo(api, repo_id, "dataset", private, branch)
-        api.upload_folder(
-            repo_id=repo_id,
-            folder_path=root,
-            repo_type="dataset",
-            revision=branch,
-            ignore_patterns=ignore,
-            commit_message="Upload Sirius dataset",
-        )
+        url = upload(api, repo_id, "dataset", root, private, branch, ignore)
         api.upload_file(
             path_or_fileobj=str(card).encode(),
             path_in_repo=README,
@@ -204,11 +196,27 @@ def check_policy_folder(path: Path) -> None:
         )
 
 
-def ensure_repo(api: HfApi, repo_id: str, repo_type: str, private: bool, branch: str | None) -> str:
-    """Create the repo (and ``branch``) unless they exist; returns the repo URL."""
+def upload(
+    api: HfApi,
+    repo_id: str,
+    repo_type: str,
+    folder: Path,
+    private: bool,
+    branch: str | None,
+    ignore: list[str] | None = None,
+) -> str:
+    """Create the repo (and ``branch``) unless they exist, upload ``folder``; returns the repo URL."""
     url = api.create_repo(repo_id, repo_type=repo_type, private=private, exist_ok=True)
     if branch:
         api.create_branch(repo_id, branch=branch, repo_type=repo_type, exist_ok=True)
+    api.upload_folder(
+        repo_id=repo_id,
+        folder_path=folder,
+        repo_type=repo_type,
+        revision=branch,
+        ignore_patterns=ignore,
+        commit_message=f"Upload {repo_type} from lerobot-sirius",
+    )
     return str(url)
 
 
@@ -219,15 +227,7 @@ def push_policy(path: Path, repo_id: str, branch: str | None = None, private: bo
     check_policy_folder(path)
     api = HfApi(token=token)
     with hub_errors(repo_id, "policy", branch):
-        url = ensure_repo(api, repo_id, "model", private, branch)
-        api.upload_folder(
-            repo_id=repo_id,
-            folder_path=path,
-            repo_type="model",
-            revision=branch,
-            commit_message="Upload policy",
-        )
-    return url
+        return upload(api, repo_id, "model", path, private, branch)
 
 
 def pull_policy(repo_id: str, path: Path, revision: str | None = None) -> Path:

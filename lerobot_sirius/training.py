@@ -20,6 +20,7 @@ the sampler's draw stream at draw ``step * batch_size``, so a resumed run draws 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import datetime as dt
 import json
@@ -188,6 +189,24 @@ def lerobot_config(cfg: TrainConfig, policy_cfg: PreTrainedConfig, root: Path, r
     return lr_cfg
 
 
+@contextlib.contextmanager
+def loading_checkpoint(out: Path, resume: bool) -> Iterator[None]:
+    """When resuming, a checkpoint that cannot be loaded (a write cut short) is a one-line error."""
+    try:
+        yield
+    except SiriusDataError:
+        raise
+    except Exception as err:
+        if not resume:
+            raise
+        damaged = last_checkpoint(out).resolve()
+        raise SiriusDataError(
+            f"{damaged}: checkpoint cannot be loaded ({type(err).__name__}: {err}); delete it and point "
+            f"{out / CHECKPOINTS_DIR / LAST_CHECKPOINT_LINK} at the previous checkpoint, or delete {out} "
+            "to train again"
+        ) from err
+
+
 def build_policy_config(cfg: TrainConfig, out: Path) -> PreTrainedConfig:
     """The policy config: from the last checkpoint when resuming, else the one given by flags."""
     if cfg.resume:
@@ -311,20 +330,23 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
     out = resolve_output_dir(cfg)
     root, repo_id = resolve_dataset(cfg.dataset, out)
     set_seed(cfg.seed)
-    policy_cfg = build_policy_config(cfg, out)
     labels = read_labels(root)
     plan = plan_memory(EpisodeTable.from_labels(labels), cfg.memory)
     meta = LeRobotDatasetMetadata(repo_id, root=root)
-    if policy_cfg.pretrained_path is None:
-        policy_cfg.input_features = policy_inputs(meta, cfg.inputs)
-    logging.info("policy inputs: %s", ", ".join(policy_cfg.input_features))
-    policy = make_policy(policy_cfg, ds_meta=meta)
-    preprocessor, postprocessor = build_processors(policy, policy_cfg, meta, cfg.resume)
-    lr_cfg = lerobot_config(cfg, policy_cfg, root, repo_id, out)
-    optimizer, scheduler = make_optimizer_and_scheduler(lr_cfg, policy)
-    step = 0
-    if cfg.resume:
-        step, optimizer, scheduler = load_training_state(last_checkpoint(out).resolve(), optimizer, scheduler)
+    with loading_checkpoint(out, cfg.resume):
+        policy_cfg = build_policy_config(cfg, out)
+        if policy_cfg.pretrained_path is None:
+            policy_cfg.input_features = policy_inputs(meta, cfg.inputs)
+        logging.info("policy inputs: %s", ", ".join(policy_cfg.input_features))
+        policy = make_policy(policy_cfg, ds_meta=meta)
+        preprocessor, postprocessor = build_processors(policy, policy_cfg, meta, cfg.resume)
+        lr_cfg = lerobot_config(cfg, policy_cfg, root, repo_id, out)
+        optimizer, scheduler = make_optimizer_and_scheduler(lr_cfg, policy)
+        step = 0
+        if cfg.resume:
+            step, optimizer, scheduler = load_training_state(
+                last_checkpoint(out).resolve(), optimizer, scheduler
+            )
     kept_frames = int(labels.in_episodes(plan.kept).index.size)
     sampler = SiriusSampler(
         labels,
@@ -405,8 +427,10 @@ def train(cfg: TrainConfig) -> Path:
     progress = tqdm(total=cfg.steps, initial=run.step, desc="train", unit="step")
     checkpoint = last_checkpoint(run.out) if cfg.resume else None
     with logging_redirect_tqdm():
-        checkpoint = run_steps(cfg, run, tracker, batches, progress, wandb_logger, checkpoint)
-    progress.close()
+        try:
+            checkpoint = run_steps(cfg, run, tracker, batches, progress, wandb_logger, checkpoint)
+        finally:
+            progress.close()  # before an interruption's message, not after it
     return checkpoint / PRETRAINED_MODEL_DIR
 
 

@@ -16,6 +16,7 @@ from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.pipeline import run_rounds
 from lerobot_sirius.rounds.report import results_table
+from lerobot_sirius.run_lock import run_lock
 
 CONFIG_PATH_FLAG = "--config_path="
 
@@ -59,7 +60,8 @@ def closing(cfg: RoundsConfig) -> str:
 def main(argv: list[str]) -> int:
     cfg = parse_args(argv)
     print(banner(cfg), flush=True)
-    rows = run_rounds(cfg)
+    with run_lock(cfg.output_dir):
+        rows = run_rounds(cfg)
     print(f"\n{cfg.method} on {cfg.env.task}:\n")
     print(results_table(rows))
     print("\n" + closing(cfg))

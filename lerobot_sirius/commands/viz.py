@@ -11,6 +11,7 @@ import time
 
 import draccus
 
+from lerobot_sirius.stopping import Interrupted
 from lerobot_sirius.viz.session import VizConfig, visualize
 
 
@@ -27,6 +28,6 @@ def main(argv: list[str]) -> int:
         try:
             while True:
                 time.sleep(1.0)
-        except KeyboardInterrupt:
+        except Interrupted:
             return 0
     return 0

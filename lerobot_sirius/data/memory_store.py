@@ -22,7 +22,12 @@ from lerobot.datasets import dataset_tools
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.data.memory import MemoryConfig, MemoryPlan, plan_memory
-from lerobot_sirius.data.round_dataset import check_label_features, load_info, read_episodes
+from lerobot_sirius.data.round_dataset import (
+    check_episode_files,
+    check_label_features,
+    load_info,
+    read_episodes,
+)
 from lerobot_sirius.data.video import decoding_backend
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import local_repo_id
@@ -32,6 +37,7 @@ def open_dataset(root: str | Path, repo_id: str | None = None) -> LeRobotDataset
     """Load a labelled dataset from disk (never from the hub), checking its ``class`` feature."""
     root = Path(root)
     check_label_features(load_info(root), root)
+    check_episode_files(root)
     return LeRobotDataset(repo_id or local_repo_id(root), root=root, video_backend=decoding_backend())
 
 

@@ -91,7 +91,12 @@ def load_info(root: str | Path) -> dict:
     path = Path(root) / "meta" / "info.json"
     if not path.is_file():
         raise SiriusDataError(f"{root}: not a LeRobot dataset (no meta/info.json)")
-    return json.loads(path.read_text())
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise SiriusDataError(
+            f"{path}: damaged ({err.msg}); restore it from a copy, or delete {root} to record it again"
+        ) from err
 
 
 def check_label_features(info: dict, source: str | Path) -> None:
@@ -137,8 +142,37 @@ def read_columns(
     try:
         table = pq.ParquetDataset(paths, filters=filters).read(columns=wanted).sort_by("index")
     except (pa.ArrowInvalid, OSError) as err:
-        raise SiriusDataError(f"{root}: cannot read its parquet files ({err})") from err
+        raise SiriusDataError(
+            f"{root}: a parquet file under data/ is damaged ({err}); restore it, or delete {root} to "
+            "record it again"
+        ) from err
     return {name: _column_values(table.column(name)) for name in wanted}
+
+
+def check_episode_files(root: str | Path) -> None:
+    """Every data and video file that the episode metadata names exists; else a one-line error.
+
+    LeRobot would otherwise try to download a missing file from the hub and fail far from the cause.
+    """
+    root = Path(root)
+    info = load_info(root)
+    paths = sorted((root / "meta" / "episodes").glob("*/*.parquet"))
+    if not paths:
+        raise SiriusDataError(f"{root}: no episode metadata under meta/episodes (was it finalized?)")
+    video_keys = [k for k, ft in info["features"].items() if ft["dtype"] == "video"]
+    prefixes = [("data", None)] + [(f"videos/{key}", key) for key in video_keys]
+    columns = [f"{p}/{part}_index" for p, _ in prefixes for part in ("chunk", "file")]
+    table = pq.ParquetDataset(paths).read(columns=columns)
+    for prefix, key in prefixes:
+        template = info["data_path"] if key is None else info["video_path"]
+        chunks, files = (table.column(f"{prefix}/{p}_index").to_pylist() for p in ("chunk", "file"))
+        for chunk, file in sorted(set(zip(chunks, files, strict=True))):
+            path = root / template.format(chunk_index=chunk, file_index=file, video_key=key)
+            if not path.is_file():
+                raise SiriusDataError(
+                    f"{path}: missing, but the episode metadata of {root} needs it; restore it, or "
+                    f"delete {root} to record it again"
+                )
 
 
 def read_labels(root: str | Path) -> FrameLabels:

@@ -280,11 +280,23 @@ def wait_for_reset(s: Session) -> None:
 
 
 def previous_attempts(cfg: RecordConfig, writer: RoundWriter) -> int:
-    """Attempts made before this session: lines of ``--outcomes_log``, else the saved episodes."""
-    log = cfg.outcomes_log
-    if log is not None and Path(log).is_file():
-        return sum(1 for line in Path(log).read_text().splitlines() if line.strip())
-    return writer.num_episodes
+    """Attempts made before this session: lines of ``--outcomes_log``, else the saved episodes.
+
+    An attempt is logged as saved just before its episode is written; a kill during that write
+    leaves a line for an episode the dataset does not hold. Such trailing lines are removed, so the
+    attempt is made again with the same seed.
+    """
+    log = None if cfg.outcomes_log is None else Path(cfg.outcomes_log)
+    if log is None or not log.is_file():
+        return writer.num_episodes
+    lines = [line for line in log.read_text().splitlines() if line.strip()]
+    saved = [i for i, line in enumerate(lines) if json.loads(line)["saved"]]
+    if len(saved) > writer.num_episodes:
+        lines = lines[: saved[writer.num_episodes]]
+        tmp = log.with_name(f".{log.name}.tmp")
+        tmp.write_text("".join(f"{line}\n" for line in lines))
+        tmp.replace(log)
+    return len(lines)
 
 
 def round_intv_frames(root: Path, round_index: int) -> int:

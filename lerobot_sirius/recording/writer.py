@@ -55,6 +55,12 @@ class RoundWriter:
         """Create the dataset, or with ``resume`` repair and reopen an existing one with the same features."""
         root = cfg.resolve_root()
         has_cameras = any(ft["dtype"] in ("video", "image") for ft in features.values())
+        if resume and load_info(root).get("total_episodes", 0) == 0:
+            # A session killed before its first save leaves a dataset without episodes, which
+            # LeRobot cannot reopen; nothing is in it, so it is started afresh.
+            logging.warning("%s: no saved episode in it; starting the dataset afresh", root)
+            shutil.rmtree(root)
+            resume = False
         if not resume:
             dataset = create_round_dataset(
                 cfg.repo_id, root, cfg.fps, features, robot_type=robot_type, use_videos=cfg.video,

@@ -8,12 +8,27 @@ unfinished one (a round dataset is appended to, a training run continues from it
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR
+
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.stopping import Interrupted
+
+OUTPUTS_KEY = "outputs"
+
+
+def write_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` next to ``path``, then rename it into place: readers see the old or the new file."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
 
 
 @dataclass(frozen=True)
@@ -72,21 +87,38 @@ class RunLayout:
         return self.root / "stages" / f"{stage}.json"
 
     def done(self, stage: str) -> bool:
-        return self.marker(stage).is_file()
+        """Whether ``stage`` finished; a marker whose outputs are gone is a one-line error."""
+        marker = self.marker(stage)
+        if not marker.is_file():
+            return False
+        try:
+            outputs = json.loads(marker.read_text()).get(OUTPUTS_KEY, [])
+        except json.JSONDecodeError as err:
+            raise SiriusDataError(f"{marker}: damaged ({err.msg}); delete it to redo the stage") from err
+        missing = [path for path in outputs if not Path(path).exists()]
+        if missing:
+            raise SiriusDataError(
+                f"{marker}: the stage's output {missing[0]} is missing; delete the marker to redo the stage"
+            )
+        return True
 
     def info(self, stage: str) -> dict:
         """What the stage recorded about itself when it finished."""
         return json.loads(self.marker(stage).read_text())
 
-    def finish(self, stage: str, info: dict) -> None:
-        """Mark ``stage`` finished (atomically: a crash leaves either no marker or a whole one)."""
+    def finish(self, stage: str, info: dict, outputs: list[Path]) -> None:
+        """Mark ``stage`` finished with the files it produced (atomically: a crash leaves either no
+        marker or a whole one)."""
         path = self.marker(stage)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(info, indent=2))
-        os.replace(tmp, path)
+        write_atomic(path, json.dumps({**info, OUTPUTS_KEY: [str(p) for p in outputs]}, indent=2))
 
-    def newest_policy(self, up_to: int) -> int | None:
-        """Index of the newest finished policy pi_k with k <= ``up_to``."""
-        finished = [k for k in range(1, up_to + 1) if self.done(f"train_policy_{k:03d}")]
-        return max(finished) if finished else None
+    @contextlib.contextmanager
+    def running(self, stage: str) -> Iterator[None]:
+        """Name ``stage`` in an :class:`Interrupted` raised while it runs (for the one-line message)."""
+        try:
+            yield
+        except Interrupted as stop:
+            stop.during = stop.during or stage
+            stop.args = (f"stopped by {stop.signal_name} during {stop.during}",)
+            raise

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -36,21 +37,60 @@ from lerobot_sirius.rounds.report import (
     plot_success,
     write_results,
 )
+from lerobot_sirius.stopping import EXIT_CODES, Interrupted, worker_signals
 from lerobot_sirius.viz.figure import save_timeline_figure
 from lerobot_sirius.viz.session import VizConfig, visualize
 
+# Seconds a worker may take to stop after SIGTERM before it is killed.
+WORKER_STOP_S = 8.0
+
+
+def _stage_worker(fn: Callable, args: tuple) -> None:
+    """A spawned stage: SIGINT is left to the parent; an interruption exits with its code, quietly."""
+    worker_signals()
+    try:
+        fn(*args)
+    except Interrupted as stop:
+        sys.exit(stop.exit_code)
+
 
 def run_in_parallel(jobs: list[tuple[Callable, tuple]]) -> None:
-    """Run each ``(function, args)`` in its own spawned process; fail if any of them fails."""
+    """Run each ``(function, args)`` in its own spawned process; fail if any of them fails.
+
+    If this process is interrupted, the workers get SIGTERM (they stop at their next safe point,
+    the recorder after its current step) and are killed if they have not ended within
+    ``WORKER_STOP_S``.
+    """
     context = multiprocessing.get_context("spawn")
-    procs = [context.Process(target=fn, args=args, name=fn.__name__) for fn, args in jobs]
+    procs = [context.Process(target=_stage_worker, args=job, name=job[0].__name__) for job in jobs]
     for p in procs:
         p.start()
-    for p in procs:
-        p.join()
+    try:
+        for p in procs:
+            p.join()
+    except Interrupted:
+        stop_workers(procs)
+        raise
+    names = {code: name for name, code in EXIT_CODES.items()}
+    stopped = [p for p in procs if p.exitcode in names]
+    if stopped:
+        raise Interrupted(names[stopped[0].exitcode], stopped[0].name)
     failed = [p.name for p in procs if p.exitcode != 0]
     if failed:
         raise SiriusDataError(f"rounds: worker(s) {failed} failed; rerun the same command to resume")
+
+
+def stop_workers(procs: list) -> None:
+    """SIGTERM every live worker, then SIGKILL those still alive after ``WORKER_STOP_S``."""
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + WORKER_STOP_S
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join()
 
 
 def run_rounds(cfg: RoundsConfig) -> list[RoundResult]:
@@ -151,6 +191,8 @@ def write_recording(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> 
     merged = layout.root / "all_rounds"
     shutil.rmtree(merged, ignore_errors=True)
     merge_rounds([source.round_dataset(r) for r in range(cfg.rounds + 1)], merged)
-    visualize(VizConfig(dataset=DatasetRef(root=merged), save=layout.recording))
+    aside = layout.recording.with_name(f".{layout.recording.stem}.tmp{layout.recording.suffix}")
+    visualize(VizConfig(dataset=DatasetRef(root=merged), save=aside))
+    aside.replace(layout.recording)
     shutil.rmtree(merged)
     return layout.recording

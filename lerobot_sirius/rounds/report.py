@@ -15,6 +15,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from lerobot_sirius.formatting import format_table
+from lerobot_sirius.rounds.layout import write_atomic
 
 
 @dataclass
@@ -52,8 +53,7 @@ RESULT_FIELDS = tuple(RoundResult.__dataclass_fields__)
 
 def write_results(path: Path, rows: list[RoundResult], meta: dict) -> Path:
     """``results.json``: the run's settings and one object per round."""
-    path.write_text(json.dumps({**meta, "rounds": [asdict(r) for r in rows]}, indent=2))
-    return path
+    return write_atomic(path, json.dumps({**meta, "rounds": [asdict(r) for r in rows]}, indent=2))
 
 
 def results_table(rows: list[RoundResult]) -> str:
@@ -100,7 +100,9 @@ def _series(rows: list[RoundResult], name: str) -> tuple[np.ndarray, np.ndarray]
 
 def _save(fig: Figure, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")  # written aside, then renamed into place
+    fig.savefig(tmp, dpi=120)
+    tmp.replace(path)
     return path
 
 

@@ -27,7 +27,8 @@ from lerobot_sirius.recording.config import RecordConfig, RecordDatasetConfig, S
 from lerobot_sirius.recording.loop import record
 from lerobot_sirius.references import PolicyRef, local_repo_id
 from lerobot_sirius.rounds.config import CheckpointChoice, RoundsConfig
-from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.rounds.layout import RunLayout, write_atomic
+from lerobot_sirius.stopping import EXIT_CODES, Interrupted
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
 ROUND_SEED_STRIDE = 10_000
@@ -67,6 +68,8 @@ def record_config(
     if hasattr(teleop, "task"):
         teleop.task = cfg.env.task
     root = layout.round_dataset(r)
+    if root.exists() and not (root / "meta" / "info.json").is_file():
+        shutil.rmtree(root)  # a kill while the dataset was being created: nothing was saved in it
     return RecordConfig(
         env=cfg.env,
         teleop=teleop,
@@ -87,13 +90,24 @@ def record_config(
     )
 
 
-def attempts_info(layout: RunLayout, r: int) -> dict:
-    """Attempts of round ``r`` from its outcomes log: how many, how many succeeded, how many dropped."""
+def check_recording(summary: dict, stage: str) -> None:
+    """A recording stopped by a signal interrupts the whole run (the round is not finished)."""
+    if summary["stopped_by"] in EXIT_CODES:
+        raise Interrupted(summary["stopped_by"], stage)
+
+
+def round_info(layout: RunLayout, r: int) -> dict:
+    """What a finished round holds (episodes, frames, INTV frames) and its attempts from the outcomes
+    log: how many, how many succeeded, how many failed ones were dropped."""
+    episodes = read_episodes(layout.round_dataset(r))
     path = layout.outcomes(r)
     text = path.read_text() if path.exists() else ""
     lines = [json.loads(line) for line in text.splitlines() if line.strip()]
     successes = sum(bool(e["success"]) for e in lines)
     return {
+        "episodes": len(episodes),
+        "frames": int(episodes.length.sum()),
+        "intv_frames": int(episodes.intv_frames.sum()),
         "attempts": len(lines),
         "team_successes": successes,
         "team_success_rate": successes / len(lines) if lines else None,
@@ -106,26 +120,20 @@ def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
     stage, root = record_stage(0), layout.round_dataset(0)
     if layout.done(stage):
         return
-    start = time.perf_counter()
-    if cfg.warm_start.dataset is not None:
-        shutil.rmtree(root, ignore_errors=True)
-        shutil.copytree(cfg.warm_start.dataset, root)
-    else:
-        missing = cfg.warm_start.num_demos - recorded_episodes(root)
-        if missing > 0:
-            summary = record(record_config(cfg, layout, 0, missing, None, None))
-            if recorded_episodes(root) < cfg.warm_start.num_demos:
-                raise SiriusDataError(f"round 0: recording stopped early ({summary['stopped_by']})")
-    episodes = read_episodes(root)
-    layout.finish(
-        stage,
-        {
-            "episodes": len(episodes),
-            "frames": int(episodes.length.sum()),
-            **attempts_info(layout, 0),
-            "time_s": time.perf_counter() - start,
-        },
-    )
+    with layout.running(stage):
+        start = time.perf_counter()
+        if cfg.warm_start.dataset is not None:
+            shutil.rmtree(root, ignore_errors=True)
+            shutil.copytree(cfg.warm_start.dataset, root)
+        else:
+            missing = cfg.warm_start.num_demos - recorded_episodes(root)
+            if missing > 0:
+                summary = record(record_config(cfg, layout, 0, missing, None, None))
+                check_recording(summary, stage)
+                if recorded_episodes(root) < cfg.warm_start.num_demos:
+                    raise SiriusDataError(f"round 0: recording stopped early ({summary['stopped_by']})")
+        info = {**round_info(layout, 0), "time_s": time.perf_counter() - start}
+        layout.finish(stage, info, [root / "meta" / "info.json"])
 
 
 def deployment_target(cfg: RoundsConfig, layout: RunLayout) -> int | None:
@@ -152,29 +160,28 @@ def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, k: int) -> N
     stage, root = record_stage(r), layout.round_dataset(r)
     if layout.done(stage):
         return
-    limit_threads(cfg)
-    target = deployment_target(cfg, layout)
-    cap = cfg.deployment.num_episodes or cfg.deployment.max_episodes
-    policy = layout.deployed_policy(k)
-    start = time.perf_counter()
-    if not round_finished(cfg, root, target):
-        summary = record(record_config(cfg, layout, r, cap - recorded_episodes(root), policy, target))
+    with layout.running(stage):
+        limit_threads(cfg)
+        target = deployment_target(cfg, layout)
+        cap = cfg.deployment.num_episodes or cfg.deployment.max_episodes
+        policy = layout.deployed_policy(k)
+        start = time.perf_counter()
         if not round_finished(cfg, root, target):
-            raise SiriusDataError(f"round {r}: recording stopped early ({summary['stopped_by']})")
-    episodes = read_episodes(root)
-    layout.finish(
-        stage,
-        {
-            "episodes": len(episodes),
-            "frames": int(episodes.length.sum()),
-            "intv_frames": int(episodes.intv_frames.sum()),
-            "target_intv_frames": target,
-            "deployed_policy": f"policy_{k:03d}",
-            "deployed_checkpoint": str(policy),
-            **attempts_info(layout, r),
-            "time_s": time.perf_counter() - start,
-        },
-    )
+            summary = record(record_config(cfg, layout, r, cap - recorded_episodes(root), policy, target))
+            check_recording(summary, stage)
+            if not round_finished(cfg, root, target):
+                raise SiriusDataError(f"round {r}: recording stopped early ({summary['stopped_by']})")
+        layout.finish(
+            stage,
+            {
+                **round_info(layout, r),
+                "target_intv_frames": target,
+                "deployed_policy": f"policy_{k:03d}",
+                "deployed_checkpoint": str(policy),
+                "time_s": time.perf_counter() - start,
+            },
+            [root / "meta" / "info.json"],
+        )
 
 
 def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: RunLayout) -> None:
@@ -182,22 +189,24 @@ def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: Run
     stage, out = memory_stage(r), layout.memory(r)
     if layout.done(stage):
         return
-    sources = (
-        [rounds_root.round_dataset(r)] if r == 0 else [layout.memory(r - 1), rounds_root.round_dataset(r)]
-    )
-    shutil.rmtree(out, ignore_errors=True)
-    plan = update_memory(sources, out, cfg.memory)
-    labels = read_labels(out)
-    weights = compute_weights(labels.data_class, cfg.weighting)
-    layout.finish(
-        stage,
-        {
-            "episodes": len(plan.kept),
-            "frames": len(labels),
-            "evicted": len(plan.evicted),
-            "class_shares": {c: v["share"] for c, v in weights.as_dict().items()},
-        },
-    )
+    with layout.running(stage):
+        sources = (
+            [rounds_root.round_dataset(r)] if r == 0 else [layout.memory(r - 1), rounds_root.round_dataset(r)]
+        )
+        shutil.rmtree(out, ignore_errors=True)
+        plan = update_memory(sources, out, cfg.memory)
+        labels = read_labels(out)
+        weights = compute_weights(labels.data_class, cfg.weighting)
+        layout.finish(
+            stage,
+            {
+                "episodes": len(plan.kept),
+                "frames": len(labels),
+                "evicted": len(plan.evicted),
+                "class_shares": {c: v["share"] for c, v in weights.as_dict().items()},
+            },
+            [out / "meta" / "info.json"],
+        )
 
 
 def policy_config(cfg: RoundsConfig, layout: RunLayout, k: int) -> PreTrainedConfig:
@@ -215,31 +224,33 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
     stage, run = train_stage(k), layout.policy_run(k)
     if layout.done(stage):
         return
-    resume = (run / "checkpoints" / "last").is_dir()
-    if run.exists() and not resume:
-        shutil.rmtree(run)
-    finetune = k > 1 and cfg.train.init_from_previous
-    steps = cfg.train.finetune_steps if finetune and cfg.train.finetune_steps else cfg.train.steps
-    train_cfg = TrainConfig(
-        dataset=TrainDatasetConfig(
-            root=layout.memory(k - 1), repo_id=local_repo_id(f"{cfg.output_dir.name}_memory_{k - 1:03d}")
-        ),
-        policy=None if resume else policy_config(cfg, layout, k),
-        weighting=cfg.weighting,
-        memory=MemoryConfig(),
-        output_dir=run,
-        steps=steps,
-        batch_size=cfg.train.batch_size,
-        num_workers=cfg.train.num_workers,
-        seed=cfg.train.seed + k,
-        resume=resume,
-        save_freq=cfg.train.save_freq,
-        log_freq=cfg.train.log_freq,
-        inputs=cfg.train.inputs,
-    )
-    start = time.perf_counter()
-    train(train_cfg)
-    layout.finish(stage, {"steps": steps, "train_time_s": time.perf_counter() - start, "resumed": resume})
+    with layout.running(stage):
+        resume = (run / "checkpoints" / "last").is_dir()
+        if run.exists() and not resume:
+            shutil.rmtree(run)
+        finetune = k > 1 and cfg.train.init_from_previous
+        steps = cfg.train.finetune_steps if finetune and cfg.train.finetune_steps else cfg.train.steps
+        train_cfg = TrainConfig(
+            dataset=TrainDatasetConfig(
+                root=layout.memory(k - 1), repo_id=local_repo_id(f"{cfg.output_dir.name}_memory_{k - 1:03d}")
+            ),
+            policy=None if resume else policy_config(cfg, layout, k),
+            weighting=cfg.weighting,
+            memory=MemoryConfig(),
+            output_dir=run,
+            steps=steps,
+            batch_size=cfg.train.batch_size,
+            num_workers=cfg.train.num_workers,
+            seed=cfg.train.seed + k,
+            resume=resume,
+            save_freq=cfg.train.save_freq,
+            log_freq=cfg.train.log_freq,
+            inputs=cfg.train.inputs,
+        )
+        start = time.perf_counter()
+        train(train_cfg)
+        info = {"steps": steps, "train_time_s": time.perf_counter() - start, "resumed": resume}
+        layout.finish(stage, info, [layout.policy(k) / "model.safetensors"])
 
 
 def evaluate_policy(cfg: RoundsConfig, path: Path, n_episodes: int, seed: int) -> dict:
@@ -282,30 +293,30 @@ def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
     stage = eval_stage(k)
     if layout.done(stage):
         return
-    chosen, selection = select_checkpoints(cfg, layout, k)
-    reports = [
-        {"checkpoint": str(path), **evaluate_policy(cfg, path, cfg.eval.n_episodes, cfg.eval.seed)}
-        for path in chosen
-    ]
-    best = reports[0]
-    top_mean = float(np.mean([r["success_rate"] for r in reports]))
-    result = {"protocol": cfg.eval.checkpoints, "selection": selection, "report": reports}
-    path = layout.eval_result(k)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(result, indent=2))
-    tmp.replace(path)
-    layout.finish(
-        stage,
-        {
-            "success_rate": best["success_rate"],
-            "success_ci95": best["success_ci95"],
-            "top_k_mean": top_mean,
-            "top_k": len(reports),
-            "eval_episodes": cfg.eval.n_episodes,
-            "deployed": best["checkpoint"],
-        },
-    )
+    with layout.running(stage):
+        chosen, selection = select_checkpoints(cfg, layout, k)
+        reports = [
+            {"checkpoint": str(path), **evaluate_policy(cfg, path, cfg.eval.n_episodes, cfg.eval.seed)}
+            for path in chosen
+        ]
+        best = reports[0]
+        top_mean = float(np.mean([r["success_rate"] for r in reports]))
+        result = {"protocol": cfg.eval.checkpoints, "selection": selection, "report": reports}
+        path = layout.eval_result(k)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, json.dumps(result, indent=2))
+        layout.finish(
+            stage,
+            {
+                "success_rate": best["success_rate"],
+                "success_ci95": best["success_ci95"],
+                "top_k_mean": top_mean,
+                "top_k": len(reports),
+                "eval_episodes": cfg.eval.n_episodes,
+                "deployed": best["checkpoint"],
+            },
+            [path],
+        )
 
 
 def train_and_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:

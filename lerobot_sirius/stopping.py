@@ -1,0 +1,64 @@
+"""How long runs stop: one rule for Ctrl-C and SIGTERM in ``rounds``, ``train`` and their workers.
+
+A signal raises :class:`Interrupted` in the main thread at once (the record loop instead finishes
+its step and drops the episode in progress, see ``recording/interrupts.py``). Work is never marked
+finished by an interruption: a stage writes its marker only after its outputs are complete, so the
+same command run again resumes where the signal struck. The command prints one line saying what was
+interrupted and exits 130 (SIGINT) or 143 (SIGTERM).
+
+Worker processes (the parallel protocol, evaluation pools) leave SIGINT to the parent, which stops
+them itself, so a Ctrl-C in a terminal prints one line rather than a traceback per process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from types import FrameType
+
+EXIT_CODES: dict[str, int] = {"SIGINT": 130, "SIGTERM": 143}
+HANDLED_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM)
+
+
+class Interrupted(Exception):
+    """The run was stopped by a signal; ``exit_code`` is the shell's convention for it."""
+
+    def __init__(self, signal_name: str, during: str | None = None):
+        self.signal_name = signal_name
+        self.during = during
+        super().__init__(f"stopped by {signal_name}" + (f" during {during}" if during else ""))
+
+    @property
+    def exit_code(self) -> int:
+        return EXIT_CODES.get(self.signal_name, 1)
+
+
+def _raise(signum: int, frame: FrameType | None) -> None:
+    raise Interrupted(signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """While active (main thread only), SIGINT and SIGTERM raise :class:`Interrupted`."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, _raise) for sig in HANDLED_SIGNALS}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def worker_signals() -> None:
+    """In a worker process: ignore SIGINT (the parent stops the workers) and raise on SIGTERM."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _raise)
+
+
+def resume_hint(command: str, error: Interrupted) -> str:
+    """The one line a command prints when it was interrupted."""
+    return f"lerobot-sirius {command}: {error}; run the same command again to resume"

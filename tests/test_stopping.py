@@ -1,0 +1,231 @@
+"""Stopping and resuming ``rounds``: signals at every stage, hard kills, a second run, damaged files.
+
+The interruptions are timed by the stages' own progress (files they write), not by sleeps, so each
+signal lands in the stage it is meant for. Two sequences run side by side (this machine has two
+cores): one stops the run with SIGTERM in each stage, the other kills it with SIGKILL.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from lerobot_sirius.cli import main
+from lerobot_sirius.data.round_dataset import read_episodes
+from lerobot_sirius.run_lock import LOCK_NAME, run_lock
+from lerobot_sirius.testing.datasets import write_dataset
+
+CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lift_tiny.yaml"
+STEPS, EVAL_TRIALS, DEMOS, EPISODES = 300, 3, 3, 2
+FLAGS = ["--rounds=1", f"--train.steps={STEPS}", "--train.save_freq=100", "--train.log_freq=10",
+         f"--eval.n_episodes={EVAL_TRIALS}", "--rerun=false"]  # fmt: skip
+STOP_S = 10.0
+
+
+def start(out: Path) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "lerobot_sirius", "rounds", f"--config_path={CONFIG}", f"--output_dir={out}"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
+    return subprocess.Popen(
+        [*cmd, *FLAGS], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
+        start_new_session=True,
+    )  # fmt: skip
+
+
+# Where each stage is provably under way, from the files it writes as it progresses.
+MOMENTS: dict[str, Callable[[Path], bool]] = {
+    "warm start": lambda out: (out / "rounds" / "round_000.outcomes.jsonl").exists(),
+    "training": lambda out: (out / "policies" / "policy_001" / "train_log.jsonl").exists(),
+    "evaluation": lambda out: (out / "stages" / "train_policy_001.json").exists(),
+    "deployment": lambda out: (out / "rounds" / "round_001.outcomes.jsonl").exists(),
+}
+
+
+def group_gone(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def interrupt_at(out: Path, moment: str, sig: signal.Signals) -> dict:
+    """Start the run, send ``sig`` once ``moment`` is reached, and report how the run ended."""
+    proc = start(out)
+    deadline = time.monotonic() + 300
+    while not MOMENTS[moment](out) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    reached = MOMENTS[moment](out) and proc.poll() is None
+    sent = time.monotonic()
+    if reached and sig is signal.SIGKILL:
+        os.killpg(proc.pid, sig)
+    elif reached:
+        proc.send_signal(sig)  # the main process alone: it must stop its workers itself
+    try:
+        _, err = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+    stopped_s = time.monotonic() - sent
+    time.sleep(0.2)
+    return {"reached": reached, "code": proc.returncode, "stopped_s": stopped_s, "stderr": err,
+            "tree_gone": group_gone(proc.pid)}  # fmt: skip
+
+
+def finish(out: Path) -> subprocess.CompletedProcess:
+    proc = start(out)
+    _, err = proc.communicate(timeout=600)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
+
+
+def check_configured_counts(out: Path) -> None:
+    """The outputs of an uninterrupted run: configured demos, episodes, steps and trials, no duplicate."""
+    assert len(read_episodes(out / "rounds" / "round_000")) == DEMOS
+    assert len(read_episodes(out / "rounds" / "round_001")) == EPISODES
+    for r, saved in ((0, DEMOS), (1, EPISODES)):
+        log = out / "rounds" / f"round_{r:03d}.outcomes.jsonl"
+        lines = [json.loads(x) for x in log.read_text().splitlines()]
+        assert sum(e["saved"] for e in lines) == saved  # every saved attempt is in the dataset once
+        assert len({e["seed"] for e in lines}) == len(lines)
+    for k in (1, 2):
+        state = out / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / "training_state"
+        assert json.loads((state / "training_step.json").read_text())["step"] == STEPS
+        evaluation = json.loads((out / "eval" / f"policy_{k:03d}.json").read_text())
+        assert evaluation["report"][0]["n_episodes"] == EVAL_TRIALS
+    results = json.loads((out / "results.json").read_text())
+    assert [row["round"] for row in results["rounds"]] == [0, 1]
+
+
+def sigterm_sequence(out: Path, log: dict) -> None:
+    for moment in MOMENTS:
+        log[moment] = interrupt_at(out, moment, signal.SIGTERM)
+    log["rerun"] = finish(out)
+
+
+def sigkill_sequence(out: Path, log: dict) -> None:
+    for moment in ("warm start", "training", "deployment"):
+        log[moment] = interrupt_at(out, moment, signal.SIGKILL)
+    log["rerun"] = finish(out)
+
+
+@pytest.fixture(scope="module")
+def interrupted_runs(tmp_path_factory) -> dict:
+    base = tmp_path_factory.mktemp("stopping")
+    logs: dict = {"term": {}, "kill": {}}
+    threads = [
+        threading.Thread(target=sigterm_sequence, args=(base / "term", logs["term"])),
+        threading.Thread(target=sigkill_sequence, args=(base / "kill", logs["kill"])),
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return {"base": base, **logs}
+
+
+@pytest.mark.parametrize("moment", list(MOMENTS))
+def test_sigterm_stops_every_stage_quickly_with_one_line(interrupted_runs, moment):
+    run = interrupted_runs["term"][moment]
+    assert run["reached"], f"the run never reached {moment}: {run['stderr'][-2000:]}"
+    assert run["code"] == 143, run["stderr"][-2000:]
+    assert run["stopped_s"] < STOP_S and run["tree_gone"]
+    hint = [line for line in run["stderr"].splitlines() if "stopped by SIGTERM" in line]
+    assert len(hint) == 1 and "run the same command again to resume" in hint[0], run["stderr"][-2000:]
+    assert "Traceback" not in run["stderr"]
+
+
+def test_rerun_after_sigterms_finishes_with_the_configured_counts(interrupted_runs):
+    rerun = interrupted_runs["term"]["rerun"]
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    check_configured_counts(interrupted_runs["base"] / "term")
+
+
+def test_rerun_after_sigkills_finishes_with_the_configured_counts(interrupted_runs):
+    kills = interrupted_runs["kill"]
+    for moment in ("warm start", "training"):
+        assert kills[moment]["reached"] and kills[moment]["code"] == -signal.SIGKILL
+    rerun = kills["rerun"]
+    assert rerun.returncode == 0, rerun.stderr[-3000:]
+    check_configured_counts(interrupted_runs["base"] / "kill")
+
+
+def test_a_second_run_on_the_same_folder_is_refused_and_a_stale_lock_taken_over(tmp_path):
+    out = tmp_path / "run"
+    with run_lock(out):
+        second = start(out)
+        _, err = second.communicate(timeout=120)
+    assert second.returncode == 1
+    assert err.strip().splitlines()[-1].endswith(
+        f"another run (pid {os.getpid()}) is using it; wait for it or choose another folder"
+    )
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    (out / LOCK_NAME).write_text(str(dead.pid))
+    with run_lock(out) as lock:
+        assert lock.read_text() == str(os.getpid())
+    assert not (out / LOCK_NAME).exists()
+
+
+def one_line_error(capsys, *argv: str) -> str:
+    """The command fails with exactly one ``error:`` line, its last, and no traceback."""
+    assert main(list(argv)) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "Traceback" not in "\n".join(err)
+    errors = [line for line in err if "error:" in line]
+    assert len(errors) == 1 and errors[0] == err[-1], err
+    return errors[0]
+
+
+@pytest.fixture
+def small_dataset(tmp_path) -> Path:
+    return write_dataset(tmp_path / "ds", [[0] * 12, [1] * 6 + [2] * 6], rounds=[0, 1])
+
+
+def test_a_parquet_file_cut_in_half_is_named(small_dataset, capsys):
+    data = sorted((small_dataset / "data").glob("*/*.parquet"))[0]
+    data.write_bytes(data.read_bytes()[: data.stat().st_size // 2])
+    line = one_line_error(capsys, "stats", f"--dataset.root={small_dataset}")
+    assert "parquet file under data/ is damaged" in line and str(small_dataset) in line
+
+
+def test_an_empty_info_json_is_named(small_dataset, capsys):
+    (small_dataset / "meta" / "info.json").write_text("")
+    line = one_line_error(capsys, "stats", f"--dataset.root={small_dataset}")
+    assert "info.json: damaged" in line
+
+
+def test_a_half_written_checkpoint_is_named(small_dataset, tmp_path, capsys):
+    out = tmp_path / "train"
+    args = [f"--dataset.root={small_dataset}", f"--output_dir={out}", "--policy.device=cpu", "--batch_size=4",
+            "--policy.rnn_hidden_dim=8", "--save_freq=2", "--policy.push_to_hub=false"]  # fmt: skip
+    assert main(["train", "--policy.type=bc_rnn", *args, "--steps=2"]) == 0
+    weights = out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[:100])
+    capsys.readouterr()
+    line = one_line_error(capsys, "train", f"--output_dir={out}", "--resume=true", "--steps=4")
+    assert "checkpoint cannot be loaded" in line and "point" in line
+
+
+def test_a_stage_marker_without_its_outputs_is_named(tmp_path, capsys):
+    out = tmp_path / "run"
+    marker = out / "stages" / "record_round_000.json"
+    marker.parent.mkdir(parents=True)
+    missing = out / "rounds" / "round_000" / "meta" / "info.json"
+    marker.write_text(json.dumps({"episodes": 3, "outputs": [str(missing)]}))
+    line = one_line_error(capsys, "rounds", f"--config_path={CONFIG}", f"--output_dir={out}")
+    assert f"{marker}: the stage's output {missing} is missing; delete the marker" in line
+
+
+def test_a_round_folder_with_an_episode_file_missing_is_named(tmp_path, capsys):
+    rounds = [write_dataset(tmp_path / f"r{i}", [[0] * 8] * 2, rounds=[0, 0]) for i in range(2)]
+    (sorted((rounds[1] / "data").glob("*/*.parquet"))[-1]).unlink()
+    roots = f"--dataset.roots=[{rounds[0]},{rounds[1]}]"
+    line = one_line_error(capsys, "train", roots, "--policy.type=bc_rnn", f"--output_dir={tmp_path / 'out'}",
+                          "--steps=1", "--policy.device=cpu")  # fmt: skip
+    assert f"{rounds[1]}/data/" in line and "missing" in line
