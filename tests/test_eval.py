@@ -80,7 +80,8 @@ def tiny_trained_policy(path, steps: int = 5) -> None:
 
 def test_eval_on_a_tiny_trained_policy_returns_well_formed_json(tmp_path, capsys):
     tiny_trained_policy(tmp_path / "policy")
-    argv = ["eval", f"--policy.path={tmp_path / 'policy'}", "--env.task=Lift", "--env.episode_length=15",
+    argv = ["eval", f"--policy.path={tmp_path / 'policy'}", "--env.type=robosuite", "--env.task=Lift",
+            "--env.episode_length=15",
             "--eval.n_episodes=2", "--eval.seed=3", f"--output={tmp_path / 'out.json'}", "--json"]
     assert cli_main(argv) == 0
     printed = json.loads(capsys.readouterr().out)
