@@ -20,7 +20,7 @@ import numpy as np
 import robosuite.utils.transform_utils as T
 
 from lerobot_sirius.envs.robosuite_env import ACTION_DIM, RobosuiteEnv
-from lerobot_sirius.experts.style import EpisodeStyle, ExpertStyleConfig
+from lerobot_sirius.experts.style import ExpertStyleConfig
 
 # OSC_POSE's default action scaling in robosuite: one unit of action moves 5 cm / 0.5 rad per step.
 OSC_POS_SCALE = 0.05
