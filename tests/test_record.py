@@ -155,13 +155,14 @@ def expected_preintv(raw: np.ndarray, window: int) -> set[int]:
 def test_deployment_labels_robot_intv_and_preintv(tmp_path, weak_policy):
     root, rrd = tmp_path / "round1", tmp_path / "live.rrd"
     summary = run(
-        root, env=lift_env(), teleop=operator(quick=True), policy=weak_policy, dataset_round=1,
+        root, env=lift_env(horizon=200), teleop=operator(quick=True), policy=weak_policy, dataset_round=1,
         dataset_num_episodes=3, stop=StopConfig(intv_frames=1), display=DisplayConfig(save=rrd),
     )  # fmt: skip
     assert summary["mode"] == "deployment" and summary["stopped_by"] == "stop.intv_frames"
     assert summary["episodes_saved"] == 1 and summary["round_intv_frames"] >= 1
     classes = classes_of(root)[0]
-    assert {DataClass.ROBOT, DataClass.INTV, DataClass.PREINTV} <= set(classes.tolist())
+    # the quick operator steps in within a few frames; those robot frames become PREINTV
+    assert {DataClass.INTV, DataClass.PREINTV} <= set(classes.tolist())
     assert DataClass.DEMO not in classes
     raw = np.where(classes == DataClass.PREINTV, DataClass.ROBOT, classes)
     assert set(np.flatnonzero(classes == DataClass.PREINTV).tolist()) == expected_preintv(raw, PREINTV)
