@@ -1,4 +1,5 @@
-"""Scripted experts: success from privileged state, per-episode style, determinism."""
+"""Scripted experts: success from privileged state, per-episode style, determinism, and getting out of
+the states a policy leaves behind (a wrist wound to its limit, an arm locked straight)."""
 
 import numpy as np
 import pytest
@@ -67,6 +68,63 @@ def test_nut_assembly_expert_succeeds_on_seeds():
     env = RobosuiteEnv(task="NutAssemblySquare")
     expert = make_expert("NutAssemblySquare")
     assert all(rollout(env, expert, seed)[0] for seed in range(1, 6))
+
+
+def test_nut_assembly_expert_finishes_within_its_declared_time():
+    env = RobosuiteEnv(task="NutAssemblySquare")
+    expert = make_expert("NutAssemblySquare")
+    success, actions = rollout(env, expert, 2)
+    assert success and len(actions) <= expert.config.finish_frames[0]
+    assert expert.frames_to_finish(env) == 0 and expert.stage_frames(0) > expert.stage_frames(2) > 0
+
+
+def wrist(env) -> tuple[float, float]:
+    """The last arm joint's angle and its upper limit."""
+    sim, robot = env.sim_env.sim, env.sim_env.robots[0]
+    return (float(sim.data.qpos[robot._ref_joint_pos_indexes[-1]]),
+            float(sim.model.jnt_range[robot._ref_joint_indexes[-1]][1]))
+
+
+def test_grasp_heading_turns_away_from_a_wrist_wound_to_its_limit():
+    env = RobosuiteEnv(task="NutAssemblySquare")
+    expert = make_expert("NutAssemblySquare")
+    env.reset(seed=0)
+    expert.reset(0)
+    for _ in range(30):  # a policy turned the gripper clockwise, winding the wrist up
+        env.step(np.array([0, 0, 0, 0, 0, -1, -1], dtype=np.float32))
+    angle, limit = wrist(env)
+    eef_yaw = expert.eef_yaw(env)
+    # The short way to a heading 70 degrees further clockwise would wind the wrist past its limit.
+    assert angle + np.radians(70) > limit
+    heading = expert.grasp_heading(env, eef_yaw - np.radians(70), np.pi)
+    assert heading - eef_yaw == pytest.approx(np.radians(110), abs=1e-6)
+    # With room to spare the short turn is taken (what demonstrations from the start pose do).
+    env.reset(seed=0)
+    expert.reset(0)
+    eef_yaw = expert.eef_yaw(env)
+    assert expert.grasp_heading(env, eef_yaw - np.radians(70), np.pi) - eef_yaw == pytest.approx(
+        -np.radians(70), abs=1e-6)
+
+
+def test_nut_assembly_expert_recovers_from_an_arm_locked_straight():
+    env = RobosuiteEnv(task="NutAssemblySquare")
+    expert = make_expert("NutAssemblySquare")
+    env.reset(seed=0)
+    expert.reset(0)
+    for _ in range(60):  # a policy pushed the arm out to the edge of its reach
+        env.step(np.array([1, 0, 0.3, 0, 0, 0, -1], dtype=np.float32))
+        if expert.outstretched(env):
+            break
+    assert expert.outstretched(env)
+    expert.recover(env)
+    assert expert.recovering
+    success = False
+    for _ in range(300):
+        _, _, terminated, _, info = env.step(expert.act(env))
+        success = bool(info["is_success"])
+        if terminated:
+            break
+    assert success and not expert.outstretched(env) and expert.recoveries == 1
 
 
 def test_unknown_expert_task_is_a_one_line_error():

@@ -43,14 +43,60 @@ class ControlConfig:
     height_tolerance: float = 0.015  # metres: height above the grasp point counted as "there"
     close_steps: int = 8  # steps the gripper is held closed before checking the grasp
     progress_scale: float = 0.05  # metres: distance at which the progress term is halved
+    # radians: a new heading is only chosen if the last (wrist) joint is predicted to end this far
+    # inside its limits (a policy may leave the wrist wound up; turning further would jam it at the
+    # limit) ...
+    wrist_margin: float = 0.0
+    # ... while the heading already chosen (within keep_heading radians of it) is kept unless it is
+    # predicted wrist_slack radians beyond them (the prediction is rough), so the choice does not flip.
+    wrist_slack: float = 0.1
+    keep_heading: float = 0.3
+    # radians: the most heading change one servo command asks for (a half turn has no direction).
+    max_turn: float = np.pi / 2
+
+
+@dataclass
+class RecoveryConfig:
+    """How an expert that is stuck backs off and tries again (``ScriptedExpert.recover``).
+
+    It goes *home*: back to the arm's start pose above the table, gripper pointing down at heading 0,
+    which also brings the joints back to their start posture (the controller's null space pulls them
+    there); from there any part of the task is in easy reach, so a jam in an odd posture (a wrist
+    wound against a limit, a forearm rolled over) does not recur. An arm stretched nearly straight (a
+    policy pushed it to the edge of its reach) cannot go home directly: its elbow is singular there,
+    and which move bends it depends on the posture. So an arm within ``unfold_margin`` of straight
+    (or one that the way home stretches that far) first tries short moves in turn, commanding no
+    rotation (an orientation the arm cannot reach blocks the translation too), until the elbow is
+    ``unfold_margin`` from straight.
+    """
+
+    # Home, in metres from the robot's base (the start pose of the end effector, about).
+    home: tuple[float, float, float] = (0.46, 0.0, 0.09)
+    home_frames: int = 60  # most control steps the move home lasts
+    tolerance: float = 0.01  # metres: distance from home at which the move home ends early
+    heading_tolerance: float = 0.05  # radians: ... with the heading this close to 0
+    # Radians between the elbow and its straight limit under which the arm counts as stretched (the
+    # expert's own motions keep more than 0.35) ...
+    straight_margin: float = 0.18
+    # ... the moves tried then, at full speed (towards the base, up and outwards, up, down) ...
+    unfold_moves: tuple[str, ...] = ("in", "up_out", "up", "down")
+    unfold_frames: int = 10  # ... for this many steps each ...
+    unfold_margin: float = 0.5  # ... until the elbow is this far from straight
+    # Panda's elbow is its fourth joint; its upper limit is the straight arm.
+    elbow_joint: int = 3
 
 
 @dataclass
 class ExpertConfig:
-    """Style ranges and control constants of an expert."""
+    """Style ranges, control constants and timing of an expert."""
 
     style: ExpertStyleConfig = field(default_factory=ExpertStyleConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    # Control steps the expert needs to finish the task from each stage, in the slow tail of its own
+    # episodes from the start pose (about the 95th percentile over seeded rollouts); the simulated
+    # operator's clock compares them with the time left, and its stall check with time in a stage.
+    finish_frames: tuple[int, ...] = ()
 
 
 def yaw_of(rotation: np.ndarray) -> float:
@@ -70,6 +116,9 @@ class ScriptedExpert(abc.ABC):
     # Stages that end a bottleneck: an operator that took over before one hands back once it is reached.
     milestones: tuple[int, ...] = ()
     critical_phases: frozenset[str] = frozenset()
+    # Phases the expert enters only to undo a bad state (set down a badly held object ...), and the
+    # trouble each means when the robot is in control: the robot has got itself there.
+    alarm_phases: dict[str, str] = {}  # noqa: RUF012  (read-only class constant)
 
     def __init__(self, config: ExpertConfig | None = None, seed: int | None = None):
         self.config = config or ExpertConfig()
@@ -85,6 +134,105 @@ class ScriptedExpert(abc.ABC):
         self._closed_for = 0
         self._held = False
         self.phase = "reach"
+        self.recoveries = 0
+        self._back_off_plan: list[str] = []
+        self._unfolded = False
+        self._heading: float | None = None
+
+    def bottleneck(self, stage: int) -> int:
+        """Index of the bottleneck a task at ``stage`` is in: the first milestone above ``stage``."""
+        later = [i for i, m in enumerate(self.milestones) if m > stage]
+        return later[0] if later else len(self.milestones) - 1
+
+    def frames_to_finish(self, env: RobosuiteEnv) -> int:
+        """Control steps the expert would still need to finish from the current stage (slow tail)."""
+        frames = self.config.finish_frames
+        return int(frames[min(self.stage(env.unwrapped), len(frames) - 1)]) if frames else 0
+
+    def stage_frames(self, stage: int) -> int:
+        """Control steps the expert spends in ``stage`` in the slow tail of its own episodes."""
+        frames = self.config.finish_frames
+        if not frames:
+            return np.iinfo(np.int32).max
+        stage = min(stage, len(frames) - 1)
+        return int(frames[stage] - (frames[stage + 1] if stage + 1 < len(frames) else 0))
+
+    def needs_reach(self, env: RobosuiteEnv) -> bool:
+        """Whether the current step of the task may need the arm stretched out (default: never)."""
+        return False
+
+    @property
+    def recovering(self) -> bool:
+        return bool(self._back_off_plan)
+
+    @property
+    def backtracking(self) -> bool:
+        """Deliberately undoing progress (a recovery, setting an object down to grasp it again)."""
+        return self.recovering or self.phase in self.alarm_phases
+
+    def elbow_margin(self, env: RobosuiteEnv) -> float:
+        """Radians the elbow can still straighten before its limit (small: the arm is outstretched)."""
+        sim, robot = env.sim_env.sim, env.sim_env.robots[0]
+        joint = self.config.recovery.elbow_joint
+        angle = float(sim.data.qpos[robot._ref_joint_pos_indexes[joint]])
+        return float(sim.model.jnt_range[robot._ref_joint_indexes[joint]][1]) - angle
+
+    def outstretched(self, env: RobosuiteEnv) -> bool:
+        """The arm is stretched nearly straight, where it jams (see ``RecoveryConfig``)."""
+        return self.elbow_margin(env.unwrapped) < self.config.recovery.straight_margin
+
+    def recover(self, env: RobosuiteEnv) -> None:
+        """The expert is stuck: go home (unfolding an outstretched arm first; see ``RecoveryConfig``),
+        then plan afresh."""
+        env = env.unwrapped
+        recovery = self.config.recovery
+        self.recoveries += 1
+        stretched = self.elbow_margin(env) < recovery.unfold_margin
+        self._back_off_plan = (self._unfold_plan() if stretched else []) + ["home"] * recovery.home_frames
+        self._unfolded = stretched
+        self._closed_for = 0
+        self._heading = None
+
+    def _unfold_plan(self) -> list[str]:
+        recovery = self.config.recovery
+        return [move for move in recovery.unfold_moves for _ in range(recovery.unfold_frames)]
+
+    def _base_pos(self, env: RobosuiteEnv) -> np.ndarray:
+        """Position of the robot's base (its root body)."""
+        sim = env.sim_env.sim
+        body = sim.model.body_name2id(env.sim_env.robots[0].robot_model.root_body)
+        return np.array(sim.data.body_xpos[body])
+
+    def _back_off(self, env: RobosuiteEnv, gripper: float) -> np.ndarray | None:
+        """The recovery action while one is under way, else None."""
+        recovery = self.config.recovery
+        plan = self._back_off_plan
+        if plan and plan[0] != "home" and self.elbow_margin(env) >= recovery.unfold_margin:
+            del plan[:plan.index("home")]  # unfolded: go home
+        if plan and plan[0] == "home" and not self._unfolded and self.outstretched(env):
+            plan[:0] = self._unfold_plan()  # the way home stretched the arm: unfold it first (once)
+            self._unfolded = True
+        if not plan:
+            return None
+        move = plan.pop(0)
+        self.phase = "recover"
+        eef = env.raw_obs["robot0_eef_pos"]
+        base = self._base_pos(env)
+        if move == "home":
+            home = base + np.array(recovery.home)
+            if (np.linalg.norm(home - eef) < recovery.tolerance
+                    and abs(self.eef_yaw(env)) < recovery.heading_tolerance):
+                plan.clear()
+            return self.servo(env, home, 0.0, gripper)
+        inward = np.zeros(3)
+        inward[:2] = base[:2] - eef[:2]
+        inward /= max(float(np.linalg.norm(inward)), 1e-6)
+        up = np.array([0.0, 0.0, 1.0])
+        direction = {"in": inward, "up_out": up - inward, "up": up, "down": -up}[move]
+        action = np.zeros(ACTION_DIM)
+        action[:3] = direction / np.linalg.norm(direction)
+        action[6] = gripper
+        return action
 
     def act(self, env: RobosuiteEnv) -> np.ndarray:
         """This step's action (float32, shape (7,), in [-1, 1]) for the state of ``env``."""
@@ -115,6 +263,9 @@ class ScriptedExpert(abc.ABC):
         control = self.config.control
         eef_pos = env.raw_obs["robot0_eef_pos"]
         current = T.quat2mat(env.raw_obs["robot0_eef_quat"])
+        eef_yaw = yaw_of(current)
+        # Turn towards ``target_yaw`` the way it is given (not the short way round), a bit at a time.
+        target_yaw = eef_yaw + float(np.clip(target_yaw - eef_yaw, -control.max_turn, control.max_turn))
         target = T.euler2mat(np.array([0.0, 0.0, target_yaw])) @ DOWN
         rot_error = T.quat2axisangle(T.mat2quat(target @ current.T))
         action = np.zeros(ACTION_DIM)
@@ -130,6 +281,41 @@ class ScriptedExpert(abc.ABC):
         action[3:6] = np.clip(control.rotation_gain * rot_error, -1.0, 1.0)
         action[6] = gripper
         return action
+
+    def wrist_after(self, env: RobosuiteEnv, turn: float) -> tuple[float, float, float]:
+        """The last arm joint's angle after turning the heading by ``turn`` (it turns against the
+        heading), and that joint's limits."""
+        sim, robot = env.sim_env.sim, env.sim_env.robots[0]
+        angle = float(sim.data.qpos[robot._ref_joint_pos_indexes[-1]])
+        low, high = sim.model.jnt_range[robot._ref_joint_indexes[-1]]
+        return angle - turn, float(low), float(high)
+
+    def choose_turn(self, env: RobosuiteEnv, turns: list[float], cost=abs) -> float:
+        """The cheapest (``cost``) of the heading changes ``turns`` that leaves the wrist inside its
+        limits by ``wrist_margin`` (for the heading chosen before: not beyond them by ``wrist_slack``);
+        if none does, the one that leaves it furthest inside."""
+        control = self.config.control
+        eef_yaw = self.eef_yaw(env)
+
+        def room(turn: float) -> float:
+            angle, low, high = self.wrist_after(env, turn)
+            return min(angle - low, high - angle)
+
+        def allowed(turn: float) -> bool:
+            kept = self._heading is not None and abs(eef_yaw + turn - self._heading) < control.keep_heading
+            return room(turn) >= (-control.wrist_slack if kept else control.wrist_margin)
+
+        ok = [turn for turn in turns if allowed(turn)]
+        turn = min(ok, key=cost) if ok else max(turns, key=room)
+        self._heading = eef_yaw + turn
+        return turn
+
+    def grasp_heading(self, env: RobosuiteEnv, object_yaw: float, period: float) -> float:
+        """The heading equal to ``object_yaw`` modulo ``period`` nearest the current one among those the
+        wrist can reach without coming close to its joint limit."""
+        eef_yaw = self.eef_yaw(env)
+        nearest = nearest_equivalent(object_yaw, eef_yaw, period)
+        return eef_yaw + self.choose_turn(env, [nearest + k * period - eef_yaw for k in (-1, 0, 1)])
 
     def eef_yaw(self, env: RobosuiteEnv) -> float:
         return yaw_of(T.quat2mat(env.raw_obs["robot0_eef_quat"]))

@@ -10,9 +10,9 @@ import robosuite.utils.transform_utils as T
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
 from lerobot_sirius.experts.base import (
     GRIPPER_CLOSE,
+    GRIPPER_OPEN,
     ExpertConfig,
     ScriptedExpert,
-    nearest_equivalent,
     yaw_of,
 )
 
@@ -29,6 +29,9 @@ class LiftGeometry:
 @dataclass
 class LiftExpertConfig(ExpertConfig):
     geometry: LiftGeometry = field(default_factory=LiftGeometry)
+    # Per stage (reach, grasped, lifted): slow tail of the expert's own episodes (at most 50 and 3
+    # frames over seeds 0-29), with room for a re-grasp.
+    finish_frames: tuple[int, ...] = (60, 15, 0)
 
 
 class LiftExpert(ScriptedExpert):
@@ -49,7 +52,10 @@ class LiftExpert(ScriptedExpert):
         geometry: LiftGeometry = self.config.geometry
         cube = env.raw_obs["cube_pos"]
         cube_rot = T.quat2mat(env.raw_obs["cube_quat"])
-        yaw = nearest_equivalent(yaw_of(cube_rot), self.eef_yaw(env), np.pi / 2)
+        back_off = self._back_off(env, GRIPPER_CLOSE if self.grasped(env) else GRIPPER_OPEN)
+        if back_off is not None:
+            return back_off
+        yaw = self.grasp_heading(env, yaw_of(cube_rot), np.pi / 2)
         if self.grasped(env):
             self.phase = "lift"
             eef = env.raw_obs["robot0_eef_pos"]

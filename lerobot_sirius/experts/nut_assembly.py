@@ -34,20 +34,45 @@ class NutGeometry:
     yaw_tolerance: float = 0.06  # heading error of the nut under which lowering starts
     # Handle headings (world yaw) allowed over the peg: towards the robot or sideways, never away.
     handle_headings: tuple[float, ...] = (np.pi / 2, np.pi, -np.pi / 2)
+    # The one of them that needs the least reach (handle towards the robot): preferred once the expert
+    # had to recover, since a sideways handle puts the gripper at the edge of the arm's reach.
+    reach_heading: float = np.pi
     retreat_height: float = 0.1  # how far the open gripper rises after releasing the nut
+    # Largest roll and pitch actions while carrying: a gripper a policy left tilted is levelled
+    # gently, or the nut swings out of the fingers (the expert's own carries stay level anyway) ...
+    carry_tilt_rate: float = 0.3
+    # ... and the largest turning action too while the nut hangs tilted by more than this (radians).
+    gentle_tilt: float = 0.14
+    # A nut carried tilted by more than this (radians), or turned in the fingers by more than
+    # regrasp_twist, is held badly (a policy's grasp, a slip): it is set down and grasped again, since
+    # it would fall out or jam on the way (the expert's own grasps stay within a few degrees); after
+    # max_regrasps such tries the grasp is kept as it is.
+    regrasp_tilt: float = 0.45
+    regrasp_twist: float = 0.35
+    max_regrasps: int = 2
+    rest_clearance: float = 0.015  # metres above its resting height at which a nut counts as set down
+    half_thickness: float = 0.01  # the nut's centre above the table when it lies flat
 
 
 @dataclass
 class NutAssemblyExpertConfig(ExpertConfig):
     geometry: NutGeometry = field(default_factory=NutGeometry)
+    # Per stage (reach, grasped, over_peg, on_peg, done): 95th percentiles over seeds 0-39 were 156,
+    # 88, 34 (means 130, 76, 22); on_peg is passed through in a few frames.
+    finish_frames: tuple[int, ...] = (160, 90, 35, 15, 0)
 
 
 class NutAssemblySquareExpert(ScriptedExpert):
     """Reach the nut's handle, grasp it, carry the nut over the square peg, align, lower, release."""
 
     stages = ("reach", "grasped", "over_peg", "on_peg", "done")
-    milestones = (2, 4)
+    # Two bottlenecks: the grasp (cleared once the handle is held) and the insertion (cleared only
+    # by the task itself: carrying, aligning and lowering the nut are one move).
+    milestones = (1, 4)
     critical_phases = frozenset({"grasp", "insert"})
+    # Setting a badly held nut down (and letting go) to grasp it again: the robot holding it so is
+    # trouble.
+    alarm_phases = {"set_down": "bad_grasp", "let_go": "bad_grasp"}  # noqa: RUF012
 
     def __init__(self, config: NutAssemblyExpertConfig | None = None, seed: int | None = None):
         super().__init__(config or NutAssemblyExpertConfig(), seed)
@@ -65,6 +90,42 @@ class NutAssemblySquareExpert(ScriptedExpert):
         gap = np.linalg.norm(env.raw_obs["robot0_eef_pos"] - self._handle_pos(env))
         self._held = self.grasped(env) or (self._held and bool(gap < self.config.geometry.hold_tolerance))
         return self._held
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self._regrasp = False
+        self.regrasps = 0
+
+    def tilt(self, nut_rot: np.ndarray) -> float:
+        """Radians between the nut's axis and the vertical."""
+        return float(np.arccos(np.clip(nut_rot[2, 2], -1.0, 1.0)))
+
+    def badly_held(self, env: RobosuiteEnv, nut_rot: np.ndarray, scale: float = 1.0) -> bool:
+        """The nut hangs tilted in the fingers, or turned relative to them, by more than ``scale``
+        times ``regrasp_tilt`` / ``regrasp_twist``."""
+        geometry: NutGeometry = self.config.geometry
+        twist = abs(nearest_equivalent(yaw_of(nut_rot), self.eef_yaw(env), np.pi) - self.eef_yaw(env))
+        return self.tilt(nut_rot) > scale * geometry.regrasp_tilt or twist > scale * geometry.regrasp_twist
+
+    def _set_down(self, env: RobosuiteEnv, grasped: bool) -> np.ndarray:
+        """Lower a badly held nut onto the table, open, rise to the approach height; then grasp anew."""
+        geometry: NutGeometry = self.config.geometry
+        eef = env.raw_obs["robot0_eef_pos"]
+        nut_z = float(env.raw_obs["SquareNut_pos"][2])
+        rest_z = env.sim_env.table_offset[2] + geometry.half_thickness
+        if self.phase != "let_go" and grasped and nut_z > rest_z + geometry.rest_clearance:
+            self.phase = "set_down"
+            target = eef - np.array([0.0, 0.0, nut_z - rest_z])
+            action = self.servo(env, target, self.eef_yaw(env), GRIPPER_CLOSE)
+            action[3:6] = 0.0  # no turning: the nut is barely held
+            return action
+        self.phase = "let_go"
+        handle_z = float(self._handle_pos(env)[2])
+        if eef[2] > handle_z + self.style.hover_height / 2 and not self.grasped(env):
+            self._regrasp = self._held = False
+            self.regrasps += 1
+        return self.servo(env, eef + np.array([0.0, 0.0, self.style.hover_height]), self.eef_yaw(env),
+                          GRIPPER_OPEN)
 
     def _peg_pos(self, env: RobosuiteEnv) -> np.ndarray:
         sim_env = env.sim_env
@@ -85,16 +146,25 @@ class NutAssemblySquareExpert(ScriptedExpert):
         nut_rot = T.quat2mat(env.raw_obs["SquareNut_quat"])
         eef = env.raw_obs["robot0_eef_pos"]
         grasped = self.holding(env)
+        back_off = self._back_off(env, GRIPPER_CLOSE if grasped else GRIPPER_OPEN)
+        if back_off is not None:
+            return back_off
         if self._on_peg(env):
             self.phase = "release"
             rise = 0.0 if grasped else self.config.geometry.retreat_height
             return self.servo(env, eef + np.array([0.0, 0.0, rise]), self.eef_yaw(env), GRIPPER_OPEN)
+        if grasped and self.phase != "let_go":
+            # Set down while badly held; a nut that settles back in the fingers is carried on.
+            badly = self.badly_held(env, nut_rot, 0.5 if self.phase == "set_down" else 1.0)
+            self._regrasp = badly and self.regrasps < self.config.geometry.max_regrasps
+        if self._regrasp:
+            return self._set_down(env, grasped)
         if grasped:
             return self._carry(env, yaw_of(nut_rot))
         shift = self.config.geometry.grasp_shift + self.style.grasp_offset
         grasp = self._handle_pos(env) + shift * nut_rot[:, 0]
         grasp[2] += self.config.geometry.grasp_depth
-        yaw = nearest_equivalent(yaw_of(nut_rot), self.eef_yaw(env), np.pi)
+        yaw = self.grasp_heading(env, yaw_of(nut_rot), np.pi)
         return self.pick(env, grasp, yaw, grasped=False)
 
     def _carry(self, env: RobosuiteEnv, nut_yaw: float) -> np.ndarray:
@@ -105,10 +175,16 @@ class NutAssemblySquareExpert(ScriptedExpert):
         peg = self._peg_pos(env)
         eef_yaw = self.eef_yaw(env)
         # Any quarter turn fits the square peg; the handle must not point away from the robot (out of
-        # reach); of the rest, prefer a short turn that leaves the wrist near its neutral heading.
-        headings = self.config.geometry.handle_headings
-        turns = [nearest_equivalent(h, nut_yaw, 2 * np.pi) - nut_yaw for h in headings]
-        yaw_error = min(turns, key=lambda turn: abs(turn) + abs(eef_yaw + turn))
+        # reach); of the rest, prefer a short turn that leaves the wrist near its neutral heading, and
+        # never one that would wind the wrist against its joint limit. After a recovery, the handle
+        # towards the robot comes first.
+        turns = {nearest_equivalent(h, nut_yaw, 2 * np.pi) - nut_yaw: h for h in geometry.handle_headings}
+
+        def cost(turn: float) -> float:
+            detour = 2 * np.pi if self.recoveries and turns[turn] != geometry.reach_heading else 0.0
+            return abs(turn) + abs(eef_yaw + turn) + detour
+
+        yaw_error = self.choose_turn(env, list(turns), cost=cost)
         target_yaw = eef_yaw + yaw_error
         offset = float(np.linalg.norm(peg[:2] - nut[:2]))
         carry_z = self._carry_height(env)
@@ -120,7 +196,15 @@ class NutAssemblySquareExpert(ScriptedExpert):
         else:
             self.phase = "carry"
             goal = np.array([*(peg[:2] if above else nut[:2]), carry_z])
-        return self.servo(env, eef + goal - nut, target_yaw, GRIPPER_CLOSE)
+        action = self.servo(env, eef + goal - nut, target_yaw, GRIPPER_CLOSE)
+        gentle = self.tilt(T.quat2mat(env.raw_obs["SquareNut_quat"])) > geometry.gentle_tilt
+        turning = slice(3, 6) if gentle else slice(3, 5)
+        action[turning] = np.clip(action[turning], -geometry.carry_tilt_rate, geometry.carry_tilt_rate)
+        return action
+
+    def needs_reach(self, env: RobosuiteEnv) -> bool:
+        """Placing the nut on the peg, at the far end of the arm's reach."""
+        return self.stage(env.unwrapped) >= 2
 
     def stage(self, env: RobosuiteEnv) -> int:
         if env.is_success():

@@ -1,44 +1,118 @@
 """A simulated human operator: a scripted expert that watches the robot and takes over when needed.
 
-It stands in for a person behind a SpaceMouse wherever the record loop expects a
-``GatedTeleoperator``. Each step it compares the robot's proposed action with what its expert would
-do and watches the task's progress. *Trouble* is any of: the robot's action departs from the
-expert's by more than ``divergence_threshold`` during a critical phase (grasp, insertion); no
-progress for ``no_progress_frames`` frames; the held object was dropped. Like a person, it reacts
-late: it takes over only once trouble has persisted for ``reaction_frames`` frames (the delay that
-PREINTV labels model), then drives with the expert until the task reaches the next milestone past
-the bottleneck it took over at, and hands back. With no robot action (demonstrations) it always
-acts. Given the same seed, it makes the same decisions.
+It stands in for a competent person behind a SpaceMouse wherever the record loop expects a
+``GatedTeleoperator``; the team (policy + operator) should always finish the task. Each step it
+compares the robot's proposed action with what its expert would do, and watches the task's progress
+and the clock:
 
-The operator reads privileged simulator state, so it needs the environment: call ``attach(env)``
-before the first ``gate``; the observation passed to ``gate`` is not used.
+* *Trouble* is any of: the robot's action departs from the expert's by more than
+  ``divergence_threshold`` during a critical phase (grasp, insertion); no progress for
+  ``no_progress_frames`` frames; the robot dawdles in one stage much longer than the expert would
+  (``stall_factor``); it stretches the arm out nearly straight where the task does not need it
+  (``overreach_margin``: an outstretched arm jams); it holds the object so badly that the expert
+  would set it down and grasp it again; the held object was dropped. A spell of trouble ends only
+  after ``clear_frames`` trouble-free frames, so one clean frame does not restart the reaction. Like
+  a person, the operator reacts late: it takes over once trouble has lasted ``reaction_frames``
+  frames (the delay that PREINTV labels model).
+* *The clock*: once the time left is no more than what the expert needs to finish from the current
+  stage (``time_margin`` times its slow-tail ``finish_frames``, plus ``time_reserve_frames``), it takes
+  over at once and keeps control to the end.
+* *Hand-back*: only once the bottleneck it took over at is cleared (the expert's next milestone) and
+  has stayed cleared for ``stable_frames`` frames, outside a critical phase, with time to spare
+  (``handback_slack_frames`` beyond the clock's threshold), and never at the last bottleneck (the task
+  itself: it never leaves the success hold to the robot). The ``max_failures``-th takeover at the
+  same bottleneck keeps control to the end.
+* *Stuck*: while in control, if its own expert makes no progress for ``stuck_frames`` frames while
+  the arm hardly moves (jammed: a pose it cannot reach), or for ``stuck_loop_frames`` however it
+  moves (a grasp that keeps missing), or finds the arm outstretched where the task does not need
+  it (left so by the robot), the expert recovers (unfolds the arm, goes home) and tries again.
+
+Stage falls (a grasp contact lost) count only once they last ``stage_debounce_frames`` frames, since
+contacts flicker. With no robot action (demonstrations) it always acts. Given the same seed, it makes
+the same decisions. ``trace()`` returns what it did in the current episode (an ``OperatorTrace``).
+
+The operator reads privileged simulator state, as a person watching would see it, so it needs the
+environment: call ``attach(env)`` before the first ``gate``; the observation passed to ``gate`` is not
+used. It never reads future states.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 from lerobot.teleoperators.config import TeleoperatorConfig
 
-from lerobot_sirius.action_space import ACTION_NAMES
-from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+from lerobot_sirius.envs.robosuite_env import ACTION_NAMES, RobosuiteEnv
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.experts import ExpertStyleConfig, make_expert
 from lerobot_sirius.teleop.gated import GatedTeleoperator, OperatorCommand
+from lerobot_sirius.teleop.operator_trace import (
+    HANDBACK,
+    OPERATOR,
+    RECOVER,
+    ROBOT,
+    TAKEOVER,
+    OperatorEvent,
+    OperatorTrace,
+)
+
+TIME_SHORT = "time_short"
+FINAL_BOTTLENECK = "final_bottleneck"
+REPEAT_FAILURE = "repeat_failure"
 
 
 @TeleoperatorConfig.register_subclass("simulated")
 @dataclass(kw_only=True)
 class SimulatedOperatorConfig(TeleoperatorConfig):
-    """Thresholds of the simulated operator (frames are control steps, 20 per second)."""
+    """How the simulated operator judges the robot (frames are control steps, 20 per second)."""
 
+    # The task whose scripted expert drives (record sets it to the robot's task).
     task: str = "NutAssemblySquare"
+    # Seeds the expert's per-episode style when reset_episode gets no seed.
     seed: int = 0
+    # Frames trouble must last before the operator takes over (the human reaction delay).
     reaction_frames: int = 15
-    divergence_threshold: float = 0.6  # L2 norm between robot and expert 7-D actions
+    # L2 distance between the robot's and the expert's 7-D actions that counts as trouble during a
+    # critical phase (grasp, insertion).
+    divergence_threshold: float = 0.6
+    # Frames without a rise of the expert's progress score that count as trouble.
     no_progress_frames: int = 20
-    progress_epsilon: float = 0.01  # smallest rise of the expert's progress score that counts
+    # Smallest rise of the progress score that counts as progress.
+    progress_epsilon: float = 0.01
+    # Frames the robot may spend in one stage (since it reached it, or since the hand-back), as a
+    # multiple of the expert's slow-tail time for that stage; longer counts as trouble (dawdling).
+    stall_factor: float = 0.8
+    # Radians between the elbow and its straight limit under which the robot, outside the moves that
+    # need the arm's full reach (placing the nut on the far peg), is overreaching: trouble, since an
+    # outstretched arm jams.
+    overreach_margin: float = 0.8
+    # Consecutive trouble-free frames that end a spell of trouble (one clean frame does not).
+    clear_frames: int = 5
+    # Frames a fall of the task stage must last to count (grasp contacts flicker).
+    stage_debounce_frames: int = 5
+    # Frames the milestone past the bottleneck must hold before the operator hands back.
+    stable_frames: int = 10
+    # Multiplier on the expert's slow-tail frames to finish from the current stage ...
+    time_margin: float = 1.2
+    # ... plus these frames (room for a regrasp or a recovery from the state the robot left: from a
+    # nut the robot held, the expert took up to ~190 frames where its own slow tail is 90): with no
+    # more time left, the operator takes over at once and keeps control.
+    time_reserve_frames: int = 60
+    # Hand back only with this many frames to spare beyond that threshold (a real chance for the robot).
+    handback_slack_frames: int = 60
+    # The takeover at the same bottleneck with this count keeps control to the end.
+    max_failures: int = 2
+    # While the operator drives: frames without progress, with the end effector never more than
+    # stuck_motion metres and stuck_turn radians away from where they began, after which its expert
+    # is jammed and backs off to try again ...
+    stuck_frames: int = 25
+    stuck_motion: float = 0.02
+    stuck_turn: float = 0.1
+    # ... or frames without progress however it moves (a retry loop that goes nowhere).
+    stuck_loop_frames: int = 80
+    # Ranges of the expert's per-episode style.
     style: ExpertStyleConfig = field(default_factory=ExpertStyleConfig)
 
 
@@ -49,10 +123,18 @@ class _Watch:
     frame: int = 0
     active: bool = False
     trouble_since: int | None = None
+    clean_since: int | None = None
     best_progress: float = -np.inf
     improved_at: int = 0
+    stage: int = 0  # debounced stage
+    stage_since: int = 0  # frame the debounced stage last changed, or of the last hand-back
+    lower_since: int | None = None  # first frame of a not yet counted stage fall
     peak_stage: int = 0
     handback_stage: int = 0
+    hold: str | None = None  # why the operator keeps control to the end (None: it may hand back)
+    cleared_since: int | None = None  # first frame the hand-back milestone held
+    failures: dict[int, int] = field(default_factory=dict)  # takeovers per bottleneck
+    poses: deque = field(default_factory=deque)  # recent (eef position, eef quaternion)
     takeovers: list[int] = field(default_factory=list)
     handbacks: list[int] = field(default_factory=list)
 
@@ -71,6 +153,7 @@ class SimulatedOperator(GatedTeleoperator):
         self.env: RobosuiteEnv | None = None
         self.watch = _Watch()
         self.reason: str | None = None
+        self._trace = OperatorTrace()
         self._last_action = np.zeros(len(ACTION_NAMES), dtype=np.float32)
 
     def attach(self, env: RobosuiteEnv) -> None:
@@ -95,6 +178,24 @@ class SimulatedOperator(GatedTeleoperator):
         self.expert.reset(seed)
         self.watch = _Watch()
         self.reason = None
+        horizon = int(getattr(self.env, "horizon", 0) or 0)
+        self._trace = OperatorTrace(seed=seed, horizon=horizon)
+
+    def trace(self) -> OperatorTrace:
+        """What the operator did in the current episode so far (takeovers, hand-backs, recoveries)."""
+        return self._trace
+
+    def time_left(self) -> int:
+        """Control steps left before the horizon, this one included."""
+        env = self.env
+        horizon = int(getattr(env, "horizon", 0) or 0)
+        elapsed = int(getattr(env, "elapsed_steps", self.watch.frame))
+        return horizon - elapsed if horizon else np.iinfo(np.int32).max
+
+    def clock_threshold(self) -> float:
+        """Time left at or below which the operator takes over at once and keeps control."""
+        needed = self.expert.frames_to_finish(self.env)
+        return self.config.time_margin * needed + self.config.time_reserve_frames
 
     def gate(self, observation: dict, robot_action: np.ndarray | None) -> OperatorCommand:
         if self.env is None:
@@ -104,15 +205,39 @@ class SimulatedOperator(GatedTeleoperator):
         if robot_action is None:
             return OperatorCommand(active=True, action=expert_action)
         watch = self.watch
-        stage = self.expert.stage(self.env)
+        stage = self._debounced_stage(self.expert.stage(self.env))
         self._track_progress(stage)
         if watch.active:
+            self._maybe_recover(stage)
             self._maybe_hand_back(stage)
         else:
             proposal = np.asarray(robot_action, dtype=np.float32).reshape(-1)
             self._maybe_take_over(stage, proposal, expert_action)
-        watch.frame += 1
+        self._end_frame(stage)
         return OperatorCommand(active=watch.active, action=expert_action if watch.active else None)
+
+    def _end_frame(self, stage: int) -> None:
+        watch, trace = self.watch, self._trace
+        trace.frames = watch.frame + 1
+        trace.last_stage, trace.last_active = stage, watch.active
+        if self.time_left() == 1:
+            trace.horizon_holder = OPERATOR if watch.active else ROBOT
+        watch.frame += 1
+
+    def _debounced_stage(self, raw: int) -> int:
+        """The stage, with falls counted only once they have lasted ``stage_debounce_frames``."""
+        watch = self.watch
+        before = watch.stage
+        if raw >= watch.stage:
+            watch.stage, watch.lower_since = raw, None
+        elif watch.lower_since is None:
+            watch.lower_since = watch.frame
+        lasted = 0 if watch.lower_since is None else watch.frame - watch.lower_since + 1
+        if lasted >= self.config.stage_debounce_frames:
+            watch.stage, watch.lower_since = raw, None
+        if watch.stage != before:
+            watch.stage_since = watch.frame
+        return watch.stage
 
     def _track_progress(self, stage: int) -> None:
         watch = self.watch
@@ -126,8 +251,15 @@ class SimulatedOperator(GatedTeleoperator):
         watch = self.watch
         if watch.peak_stage > 0 and stage == 0:
             return "dropped"
+        if self.expert.phase in self.expert.alarm_phases:
+            return self.expert.alarm_phases[self.expert.phase]
         if watch.frame - watch.improved_at >= self.config.no_progress_frames:
             return "no_progress"
+        if watch.frame - watch.stage_since > self.config.stall_factor * self.expert.stage_frames(stage):
+            return "stalled"
+        stretched = self.expert.elbow_margin(self.env) < self.config.overreach_margin
+        if stretched and not self.expert.needs_reach(self.env):
+            return "overreach"
         critical = self.expert.phase in self.expert.critical_phases
         if critical and np.linalg.norm(robot_action - expert_action) > self.config.divergence_threshold:
             return "divergence"
@@ -135,23 +267,101 @@ class SimulatedOperator(GatedTeleoperator):
 
     def _maybe_take_over(self, stage: int, robot_action: np.ndarray, expert_action: np.ndarray) -> None:
         watch = self.watch
+        if self.time_left() <= self.clock_threshold():
+            self.reason = TIME_SHORT
+            self._take_over(stage, hold=TIME_SHORT)
+            return
         reason = self.trouble(stage, robot_action, expert_action)
         if reason is None:
-            watch.trouble_since = None
+            if watch.trouble_since is not None:
+                watch.clean_since = watch.frame if watch.clean_since is None else watch.clean_since
+                if watch.frame - watch.clean_since + 1 >= self.config.clear_frames:
+                    watch.trouble_since = watch.clean_since = None
             return
+        watch.clean_since = None
         if watch.trouble_since is None:
             watch.trouble_since, self.reason = watch.frame, reason
         if watch.frame - watch.trouble_since >= self.config.reaction_frames:
-            watch.active = True
-            watch.takeovers.append(watch.frame)
-            later = [m for m in self.expert.milestones if m > stage]
-            watch.handback_stage = later[0] if later else len(self.expert.stages) - 1
+            self._take_over(stage)
+
+    def _take_over(self, stage: int, hold: str | None = None) -> None:
+        watch, expert = self.watch, self.expert
+        bottleneck = expert.bottleneck(stage)
+        watch.failures[bottleneck] = watch.failures.get(bottleneck, 0) + 1
+        final = len(expert.stages) - 1
+        later = [m for m in expert.milestones if m > stage]
+        watch.handback_stage = later[0] if later else final
+        if hold is None and watch.handback_stage >= final:
+            hold = FINAL_BOTTLENECK
+        if hold is None and watch.failures[bottleneck] >= self.config.max_failures:
+            hold = REPEAT_FAILURE
+        watch.active, watch.hold = True, hold
+        watch.cleared_since = watch.clean_since = None
+        watch.improved_at = watch.frame  # the stuck timer counts from the takeover
+        watch.poses.clear()
+        watch.takeovers.append(watch.frame)
+        self._log(TAKEOVER, self.reason or "trouble", stage, bottleneck=bottleneck, hold=hold)
+
+    def _maybe_recover(self, stage: int) -> None:
+        watch, config = self.watch, self.config
+        raw = self.env.raw_obs
+        watch.poses.append((np.array(raw["robot0_eef_pos"]), np.array(raw["robot0_eef_quat"])))
+        while len(watch.poses) > config.stuck_frames:
+            watch.poses.popleft()
+        if self.expert.backtracking:  # the stuck timer runs while the expert makes headway
+            watch.improved_at = watch.frame
+            watch.best_progress = self.expert.progress(self.env)
+            watch.poses.clear()
+            return
+        if self.expert.outstretched(self.env) and not self.expert.needs_reach(self.env):
+            self._start_recovery(stage, "outstretched")
+            return
+        idle = watch.frame - watch.improved_at
+        if idle < config.stuck_frames:
+            return
+        start_pos, start_quat = watch.poses[0]
+        moved = max(float(np.linalg.norm(pos - start_pos)) for pos, _ in watch.poses)
+        turned = max(2.0 * float(np.arccos(min(1.0, abs(float(np.dot(start_quat, quat))))))
+                     for _, quat in watch.poses)
+        jammed = moved < config.stuck_motion and turned < config.stuck_turn
+        if jammed or idle >= config.stuck_loop_frames:
+            self._start_recovery(stage, "jammed" if jammed else "no_progress")
+
+    def _start_recovery(self, stage: int, reason: str) -> None:
+        watch = self.watch
+        self.expert.recover(self.env)
+        watch.improved_at = watch.frame
+        watch.poses.clear()
+        self._log(RECOVER, reason, stage)
 
     def _maybe_hand_back(self, stage: int) -> None:
         watch = self.watch
-        if stage >= watch.handback_stage and self.expert.phase not in self.expert.critical_phases:
-            watch.active = False
-            watch.trouble_since = None
-            watch.handbacks.append(watch.frame)
-            watch.improved_at = watch.frame
-            watch.peak_stage = stage
+        if watch.hold is not None:
+            return
+        if stage < watch.handback_stage or stage >= len(self.expert.stages) - 1:
+            watch.cleared_since = None
+            return
+        if watch.cleared_since is None:
+            watch.cleared_since = watch.frame
+        stable = watch.frame - watch.cleared_since >= self.config.stable_frames
+        calm = self.expert.phase not in self.expert.critical_phases and not self.expert.backtracking
+        if not (stable and calm):
+            return
+        if self.time_left() <= self.clock_threshold() + self.config.handback_slack_frames:
+            watch.hold = TIME_SHORT
+            return
+        watch.active = False
+        watch.trouble_since = watch.clean_since = watch.cleared_since = None
+        watch.handbacks.append(watch.frame)
+        watch.improved_at = watch.stage_since = watch.frame
+        watch.best_progress = self.expert.progress(self.env)
+        watch.peak_stage = stage
+        self._log(HANDBACK, "cleared", stage)
+
+    def _log(self, kind: str, reason: str, stage: int, bottleneck: int | None = None,
+             hold: str | None = None) -> None:
+        expert = self.expert
+        self._trace.events.append(OperatorEvent(
+            frame=self.watch.frame, kind=kind, reason=reason, stage=stage, stage_name=expert.stages[stage],
+            phase=expert.phase, time_left=self.time_left(), bottleneck=bottleneck, hold=hold,
+        ))
