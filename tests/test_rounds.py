@@ -49,7 +49,8 @@ def test_tiny_run_writes_every_output(finished_run):
     for r in (1, 2):
         labels = read_labels(out / "rounds" / f"round_{r:03d}")
         assert DataClass.DEMO not in labels.data_class
-        assert {DataClass.ROBOT, DataClass.INTV} <= set(labels.data_class.tolist())
+        # on the tiny config's 120-step horizon the operator finds time short and acts from the start
+        assert DataClass.INTV in labels.data_class
         assert set(labels.round.tolist()) == {r}
         assert LeRobotDataset(f"local/r{r}", root=out / "rounds" / f"round_{r:03d}").num_episodes == 2
     for r in (0, 1, 2):

@@ -30,20 +30,33 @@ STOP_S = 10.0
 
 
 def start(out: Path) -> subprocess.Popen:
+    """The rounds command; its stdout goes to ``<out>.stdout`` (the banner says it has started)."""
     cmd = [sys.executable, "-m", "lerobot_sirius", "rounds", f"--config_path={CONFIG}", f"--output_dir={out}"]
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    stdout = open(out.with_suffix(".stdout"), "w")  # noqa: SIM115  (the child holds it)
     return subprocess.Popen(
-        [*cmd, *FLAGS], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env,
-        start_new_session=True,
+        [*cmd, *FLAGS], stdout=stdout, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
     )  # fmt: skip
+
+
+def started(out: Path) -> bool:
+    """The run printed its banner: its signal handlers are in place."""
+    path = out.with_suffix(".stdout")
+    return path.exists() and "lerobot-sirius rounds:" in path.read_text()
+
+
+def under_way(progress: str, finished: str) -> Callable[[Path], bool]:
+    """A stage is under way when its progress file exists and its own marker does not yet."""
+    return lambda out: (out / progress).exists() and not (out / "stages" / finished).exists()
 
 
 # Where each stage is provably under way, from the files it writes as it progresses.
 MOMENTS: dict[str, Callable[[Path], bool]] = {
-    "warm start": lambda out: (out / "rounds" / "round_000.outcomes.jsonl").exists(),
-    "training": lambda out: (out / "policies" / "policy_001" / "train_log.jsonl").exists(),
-    "evaluation": lambda out: (out / "stages" / "train_policy_001.json").exists(),
-    "deployment": lambda out: (out / "rounds" / "round_001.outcomes.jsonl").exists(),
+    "warm start": under_way("rounds/round_000.outcomes.jsonl", "record_round_000.json"),
+    "training": under_way("policies/policy_001/train_log.jsonl", "train_policy_001.json"),
+    "evaluation": under_way("stages/train_policy_001.json", "eval_policy_001.json"),
+    "deployment": under_way("rounds/round_001.outcomes.jsonl", "record_round_001.json"),
 }
 
 
@@ -59,9 +72,10 @@ def interrupt_at(out: Path, moment: str, sig: signal.Signals) -> dict:
     """Start the run, send ``sig`` once ``moment`` is reached, and report how the run ended."""
     proc = start(out)
     deadline = time.monotonic() + 300
-    while not MOMENTS[moment](out) and proc.poll() is None and time.monotonic() < deadline:
+    ready = lambda: started(out) and MOMENTS[moment](out)  # noqa: E731
+    while not ready() and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
-    reached = MOMENTS[moment](out) and proc.poll() is None
+    reached = ready() and proc.poll() is None
     sent = time.monotonic()
     if reached and sig is signal.SIGKILL:
         os.killpg(proc.pid, sig)
