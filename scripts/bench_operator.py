@@ -14,8 +14,8 @@ zeros (``--policy zero``).
     python scripts/bench_operator.py --policy zero --episodes 20 --operator reaction_frames=10
 
 Printed: team success (95 % Wilson CI), interventions, their length (median, percentiles, max),
-interventions still running at the horizon, the operator's share of frames, and the operator's
-reasons for taking over. The JSON adds one row per episode with the operator's trace. The trace is
+interventions still running on the horizon's last frame, the operator's share of frames, and the
+operator's reasons for taking over. The JSON adds one row per episode with the operator's trace. The trace is
 checked against the recorded classes (every INTV run is one takeover-to-hand-back interval).
 """
 
@@ -130,7 +130,8 @@ def run_episode(env: RobosuiteEnv, op: SimulatedOperator, policy, seed: int, hol
         "frames": len(mask),
         "intv_frames": int(mask.sum()),
         "interventions": [[a, b] for a, b in intervals],
-        "at_horizon": bool(end == "horizon" and mask[-1]),
+        # Still driving on the horizon's last frame (even if the success hold ended there too).
+        "at_horizon": bool(len(mask) == env.horizon and mask[-1]),
         "trace": trace.to_dict(),
     }
 
@@ -152,7 +153,7 @@ def load_outcomes(path: Path) -> list[dict]:
             "frames": record["frames"],
             "intv_frames": record["intv_frames"],
             "interventions": [[a, b] for a, b in intervals],
-            "at_horizon": record["reason"] == "horizon" and held_to_end,
+            "at_horizon": trace["horizon_holder"] == "operator" and held_to_end,
             "policy": record.get("policy"),
             "trace": trace,
         })

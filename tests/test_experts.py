@@ -127,6 +127,36 @@ def test_nut_assembly_expert_recovers_from_an_arm_locked_straight():
     assert success and not expert.outstretched(env) and expert.recoveries == 1
 
 
+def test_a_nut_jammed_over_the_peg_is_lifted_first_and_only_a_second_jam_goes_home():
+    env = RobosuiteEnv(task="NutAssemblySquare")
+    expert = make_expert("NutAssemblySquare")
+    env.reset(seed=0)
+    expert.reset(0)
+    start_pose = env.raw_obs["robot0_eef_pos"].copy()  # about the expert's home
+    while expert.stage(env) < 2:  # carried over the peg: where a nut catches on the rim
+        env.step(expert.act(env))
+    start = env.raw_obs["robot0_eef_pos"].copy()
+    expert.recover(env)
+    lift = expert.config.recovery
+    while expert.recovering:
+        env.step(expert.act(env))
+    risen = env.raw_obs["robot0_eef_pos"] - start
+    assert expert.lifts == 1 and expert.holding(env)
+    assert risen[2] == pytest.approx(lift.lift_height, abs=2 * lift.tolerance)
+    assert np.linalg.norm(risen[:2]) < 2 * lift.tolerance
+    expert.recover(env)  # jammed again: home this time
+    while expert.recovering:
+        env.step(expert.act(env))
+    assert expert.lifts == 1 and np.linalg.norm(env.raw_obs["robot0_eef_pos"] - start_pose) < 0.05
+    success = False
+    for _ in range(300):
+        _, _, terminated, _, info = env.step(expert.act(env))
+        success = bool(info["is_success"])
+        if terminated:
+            break
+    assert success and expert.recoveries == 2
+
+
 def test_unknown_expert_task_is_a_one_line_error():
     with pytest.raises(SiriusDataError, match="ToolHang"):
         make_expert("ToolHang")

@@ -239,6 +239,27 @@ def test_an_expert_left_with_a_locked_arm_recovers(nut):
     assert frames[-1]["success"] and trace.horizon_holder is None
 
 
+def test_a_badly_held_nut_is_taken_over_set_down_and_grasped_again(nut):
+    robot = make_expert("NutAssemblySquare")
+    robot.reset(0)
+    held = []
+
+    def grasps_then_tilts(env, frame):
+        """Grasps and lifts the nut like the expert, then tips the gripper over and holds still."""
+        if len(held) < 15:
+            held.extend([frame] if robot.stage(env) >= 1 else [])
+            return robot.act(env)
+        tipping = frame - held[-1] <= 12
+        return np.array([0, 0, 0, 0, 1.0 if tipping else 0.0, 0, 1], dtype=np.float32)
+
+    op = operator(nut)
+    frames = run_team(nut, op, grasps_then_tilts, seed=0)
+    (takeover,) = op.trace().takeovers
+    assert takeover.reason == "bad_grasp"
+    assert "set_down" in {f["phase"] for f in frames[takeover.frame:]} and op.expert.regrasps == 1
+    assert frames[-1]["success"]
+
+
 def test_the_trace_says_who_held_control_when_the_horizon_hit():
     env = RobosuiteEnv(task="Lift", horizon=30, terminate_on_success=False)
     op = operator(env, no_progress_frames=NEVER, stall_factor=NEVER, time_margin=0.0, time_reserve_frames=0)

@@ -68,6 +68,11 @@ class RecoveryConfig:
     (or one that the way home stretches that far) first tries short moves in turn, commanding no
     rotation (an orientation the arm cannot reach blocks the translation too), until the elbow is
     ``unfold_margin`` from straight.
+
+    Before that, an expert jammed while it carries an object (``lift_recovers``: say, a nut caught on
+    the rim of the peg) first does what a person would: it lifts straight up by ``lift_height``, keeping
+    the object and its heading, and tries again from there on another heading. Only a second jam in
+    the same episode sends it home (``max_lifts``).
     """
 
     # Home, in metres from the robot's base (the start pose of the end effector, about).
@@ -84,6 +89,9 @@ class RecoveryConfig:
     unfold_margin: float = 0.5  # ... until the elbow is this far from straight
     # Panda's elbow is its fourth joint; its upper limit is the straight arm.
     elbow_joint: int = 3
+    lift_height: float = 0.06  # metres the first back-off of a carried object rises
+    lift_frames: int = 25  # most control steps that lift lasts (it ends early within ``tolerance``)
+    max_lifts: int = 1  # lifts per episode before a jam sends the expert home
 
 
 @dataclass
@@ -135,9 +143,12 @@ class ScriptedExpert(abc.ABC):
         self._held = False
         self.phase = "reach"
         self.recoveries = 0
+        self.lifts = 0
+        self._lift_target: np.ndarray | None = None
         self._back_off_plan: list[str] = []
         self._unfolded = False
         self._heading: float | None = None
+        self._avoid_heading: float | None = None  # the heading it was jammed on, tried last
 
     def bottleneck(self, stage: int) -> int:
         """Index of the bottleneck a task at ``stage`` is in: the first milestone above ``stage``."""
@@ -181,17 +192,27 @@ class ScriptedExpert(abc.ABC):
         """The arm is stretched nearly straight, where it jams (see ``RecoveryConfig``)."""
         return self.elbow_margin(env.unwrapped) < self.config.recovery.straight_margin
 
+    def lift_recovers(self, env: RobosuiteEnv) -> bool:
+        """Whether lifting what it carries may free a jam here (default: never; see ``RecoveryConfig``)."""
+        return False
+
     def recover(self, env: RobosuiteEnv) -> None:
-        """The expert is stuck: go home (unfolding an outstretched arm first; see ``RecoveryConfig``),
-        then plan afresh."""
+        """The expert is stuck: lift what it carries, or go home (unfolding an outstretched arm first;
+        see ``RecoveryConfig``), then plan afresh."""
         env = env.unwrapped
         recovery = self.config.recovery
         self.recoveries += 1
-        stretched = self.elbow_margin(env) < recovery.unfold_margin
-        self._back_off_plan = (self._unfold_plan() if stretched else []) + ["home"] * recovery.home_frames
-        self._unfolded = stretched
+        if self.lifts < recovery.max_lifts and self.lift_recovers(env):
+            self.lifts += 1
+            self._lift_target = env.raw_obs["robot0_eef_pos"] + np.array([0.0, 0.0, recovery.lift_height])
+            self._back_off_plan = ["lift"] * recovery.lift_frames
+            self._unfolded = True  # a lift keeps the arm's posture: no unfolding before it
+        else:
+            stretched = self.elbow_margin(env) < recovery.unfold_margin
+            self._back_off_plan = (self._unfold_plan() if stretched else []) + ["home"] * recovery.home_frames
+            self._unfolded = stretched
         self._closed_for = 0
-        self._heading = None
+        self._avoid_heading, self._heading = self._heading, None
 
     def _unfold_plan(self) -> list[str]:
         recovery = self.config.recovery
@@ -207,7 +228,7 @@ class ScriptedExpert(abc.ABC):
         """The recovery action while one is under way, else None."""
         recovery = self.config.recovery
         plan = self._back_off_plan
-        if plan and plan[0] != "home" and self.elbow_margin(env) >= recovery.unfold_margin:
+        if plan and plan[0] not in ("home", "lift") and self.elbow_margin(env) >= recovery.unfold_margin:
             del plan[:plan.index("home")]  # unfolded: go home
         if plan and plan[0] == "home" and not self._unfolded and self.outstretched(env):
             plan[:0] = self._unfold_plan()  # the way home stretched the arm: unfold it first (once)
@@ -218,6 +239,12 @@ class ScriptedExpert(abc.ABC):
         self.phase = "recover"
         eef = env.raw_obs["robot0_eef_pos"]
         base = self._base_pos(env)
+        if move == "lift":
+            if np.linalg.norm(self._lift_target - eef) < recovery.tolerance:
+                plan.clear()
+            action = self.servo(env, self._lift_target, self.eef_yaw(env), gripper)
+            action[3:6] = 0.0  # straight up: turning comes with the next try
+            return action
         if move == "home":
             home = base + np.array(recovery.home)
             if (np.linalg.norm(home - eef) < recovery.tolerance
@@ -305,8 +332,13 @@ class ScriptedExpert(abc.ABC):
             kept = self._heading is not None and abs(eef_yaw + turn - self._heading) < control.keep_heading
             return room(turn) >= (-control.wrist_slack if kept else control.wrist_margin)
 
+        def total(turn: float) -> float:  # after a jam, another heading first (approach another way)
+            avoided = self._avoid_heading
+            jammed_on = avoided is not None and abs(eef_yaw + turn - avoided) < control.keep_heading
+            return cost(turn) + (4 * np.pi if jammed_on else 0.0)
+
         ok = [turn for turn in turns if allowed(turn)]
-        turn = min(ok, key=cost) if ok else max(turns, key=room)
+        turn = min(ok, key=total) if ok else max(turns, key=room)
         self._heading = eef_yaw + turn
         return turn
 

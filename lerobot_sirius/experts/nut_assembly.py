@@ -85,6 +85,10 @@ class NutAssemblySquareExpert(ScriptedExpert):
         sim_env = env.sim_env
         return bool(sim_env._check_grasp(gripper=sim_env.robots[0].gripper, object_geoms=self._nut(env)))
 
+    def lift_recovers(self, env: RobosuiteEnv) -> bool:
+        """A nut held over the peg and jammed there is lifted clear before anything else is tried."""
+        return self.holding(env) and self.stage(env) == 2
+
     def holding(self, env: RobosuiteEnv) -> bool:
         """Grasped now, or grasped before and the handle is still between the fingers (contacts flicker)."""
         gap = np.linalg.norm(env.raw_obs["robot0_eef_pos"] - self._handle_pos(env))
@@ -113,7 +117,9 @@ class NutAssemblySquareExpert(ScriptedExpert):
         eef = env.raw_obs["robot0_eef_pos"]
         nut_z = float(env.raw_obs["SquareNut_pos"][2])
         rest_z = env.sim_env.table_offset[2] + geometry.half_thickness
-        if self.phase != "let_go" and grasped and nut_z > rest_z + geometry.rest_clearance:
+        # Down until the nut rests, or the fingers are that low (a tilted nut touches down higher).
+        lowered = min(nut_z, float(eef[2])) <= rest_z + geometry.rest_clearance
+        if self.phase != "let_go" and grasped and not lowered:
             self.phase = "set_down"
             target = eef - np.array([0.0, 0.0, nut_z - rest_z])
             action = self.servo(env, target, self.eef_yaw(env), GRIPPER_CLOSE)
@@ -177,7 +183,7 @@ class NutAssemblySquareExpert(ScriptedExpert):
         # Any quarter turn fits the square peg; the handle must not point away from the robot (out of
         # reach); of the rest, prefer a short turn that leaves the wrist near its neutral heading, and
         # never one that would wind the wrist against its joint limit. After a recovery, the handle
-        # towards the robot comes first.
+        # towards the robot comes first (a sideways handle can leave the peg just out of reach).
         turns = {nearest_equivalent(h, nut_yaw, 2 * np.pi) - nut_yaw: h for h in geometry.handle_headings}
 
         def cost(turn: float) -> float:

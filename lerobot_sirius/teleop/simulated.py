@@ -111,7 +111,7 @@ class SimulatedOperatorConfig(TeleoperatorConfig):
     stuck_motion: float = 0.02
     stuck_turn: float = 0.1
     # ... or frames without progress however it moves (a retry loop that goes nowhere).
-    stuck_loop_frames: int = 80
+    stuck_loop_frames: int = 100
     # Ranges of the expert's per-episode style.
     style: ExpertStyleConfig = field(default_factory=ExpertStyleConfig)
 
@@ -297,7 +297,8 @@ class SimulatedOperator(GatedTeleoperator):
             hold = REPEAT_FAILURE
         watch.active, watch.hold = True, hold
         watch.cleared_since = watch.clean_since = None
-        watch.improved_at = watch.frame  # the stuck timer counts from the takeover
+        # The stuck timer, and the progress it waits for, count from the state taken over.
+        watch.improved_at, watch.best_progress = watch.frame, self.expert.progress(self.env)
         watch.poses.clear()
         watch.takeovers.append(watch.frame)
         self._log(TAKEOVER, self.reason or "trouble", stage, bottleneck=bottleneck, hold=hold)
@@ -308,9 +309,10 @@ class SimulatedOperator(GatedTeleoperator):
         watch.poses.append((np.array(raw["robot0_eef_pos"]), np.array(raw["robot0_eef_quat"])))
         while len(watch.poses) > config.stuck_frames:
             watch.poses.popleft()
-        if self.expert.backtracking:  # the stuck timer runs while the expert makes headway
+        if self.expert.backtracking:  # progress counts again from where the expert backs off to
+            watch.best_progress = min(watch.best_progress, self.expert.progress(self.env))
+        if self.expert.recovering:  # the stuck timer runs while the expert plans (a back-off is short)
             watch.improved_at = watch.frame
-            watch.best_progress = self.expert.progress(self.env)
             watch.poses.clear()
             return
         if self.expert.outstretched(self.env) and not self.expert.needs_reach(self.env):
