@@ -7,12 +7,14 @@ dataset and policy factories, the policy's optimizer and scheduler presets, ``up
 
 - the memory view: only the episodes kept by ``plan_memory`` are sampled (eviction without rewriting
   the dataset); several round datasets are first merged into ``<output_dir>/memory``;
-- the :class:`~lerobot_sirius.data.sampler.SiriusSampler` draws windows by class weight, and its
-  per-timestep weights reach the policy as ``batch["loss_weight"]`` (masks in ``sampler`` mode,
-  w(c) in ``loss`` mode), so ``update_policy`` runs unchanged;
+- the :class:`~lerobot_sirius.data.sampler.SiriusSampler` draws each policy's own action window by
+  class weight, and its per-timestep weights reach the policy as ``batch["loss_weight"]``, so
+  ``update_policy`` runs unchanged (``bc_rnn`` reads them; ACT's and Diffusion's losses are weighted
+  by :mod:`lerobot_sirius.policies.weighted_loss`);
 - every log line carries the class shares of the sampled window starts next to the loss, and is
   also appended to ``<output_dir>/train_log.jsonl``;
-- low-dim policies read windows from columns held in memory (:mod:`lerobot_sirius.data.windows`).
+- low-dim policies read their windows (each input's and the action's frame offsets) from columns held
+  in memory (:mod:`lerobot_sirius.data.windows`).
 
 Resume restores the step, optimizer, scheduler and RNG state from the last checkpoint and restarts
 the sampler's draw stream at draw ``step * batch_size``, so a resumed run draws the same batches.
@@ -70,6 +72,7 @@ from lerobot_sirius.data.video import decoding_backend
 from lerobot_sirius.data.weighting import WeightingConfig
 from lerobot_sirius.data.windows import WindowDataset
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.policies.weighted_loss import apply_loss_weights
 from lerobot_sirius.references import DatasetRef, local_repo_id
 
 SIRIUS_CONFIG_NAME = "sirius_train_config.json"
@@ -261,12 +264,32 @@ def build_processors(policy, policy_cfg: PreTrainedConfig, meta: LeRobotDatasetM
     return make_pre_post_processors(policy_cfg, pretrained_path=str(policy_cfg.pretrained_path), **kwargs)
 
 
+def action_window(policy_cfg: PreTrainedConfig) -> tuple[int, int]:
+    """First frame offset and length of the action window a policy's loss sees (its sampling unit)."""
+    deltas = list(policy_cfg.action_delta_indices or [0])
+    if deltas != list(range(deltas[0], deltas[0] + len(deltas))):
+        raise SiriusDataError(
+            f"--policy.type={policy_cfg.type}: action offsets {deltas} are not consecutive frames"
+        )
+    return deltas[0], len(deltas)
+
+
+def window_offsets(policy_cfg: PreTrainedConfig) -> dict[str, list[int] | None]:
+    """Frame offsets of every low-dim input and of the action, as LeRobot's delta timestamps give them."""
+    observation = policy_cfg.observation_delta_indices
+    offsets: dict[str, list[int] | None] = {
+        key: None if observation is None else list(observation)
+        for key, ft in policy_cfg.input_features.items()
+        if len(ft.shape) == 1
+    }
+    offsets.update({key: list(policy_cfg.action_delta_indices or [0]) for key in policy_cfg.output_features})
+    return offsets
+
+
 def build_dataset(cfg: TrainConfig, lr_cfg: TrainPipelineConfig, policy_cfg: PreTrainedConfig, root: Path):
     """Windows for training: in-memory columns for low-dim policies, LeRobotDataset with cameras."""
     if cfg.dataset.in_memory and not policy_cfg.image_features:
-        keys = [k for k, ft in policy_cfg.input_features.items() if len(ft.shape) == 1]
-        keys += list(policy_cfg.output_features)
-        return WindowDataset(root, keys, len(policy_cfg.action_delta_indices))
+        return WindowDataset(root, window_offsets(policy_cfg))
     return make_dataset(lr_cfg)
 
 
@@ -339,6 +362,7 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
             policy_cfg.input_features = policy_inputs(meta, cfg.inputs)
         logging.info("policy inputs: %s", ", ".join(policy_cfg.input_features))
         policy = make_policy(policy_cfg, ds_meta=meta)
+        apply_loss_weights(policy, cfg.weighting)
         preprocessor, postprocessor = build_processors(policy, policy_cfg, meta, cfg.resume)
         lr_cfg = lerobot_config(cfg, policy_cfg, root, repo_id, out)
         optimizer, scheduler = make_optimizer_and_scheduler(lr_cfg, policy)
@@ -348,10 +372,12 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
                 last_checkpoint(out).resolve(), optimizer, scheduler
             )
     kept_frames = int(labels.in_episodes(plan.kept).index.size)
+    window_start, window_length = action_window(policy_cfg)
     sampler = SiriusSampler(
         labels,
         cfg.weighting,
-        seq_length=len(policy_cfg.action_delta_indices),
+        seq_length=window_length,
+        window_start=window_start,
         episodes=plan.kept,
         num_samples=cfg.batch_size * math.ceil(kept_frames / cfg.batch_size),
         seed=cfg.seed,

@@ -55,7 +55,12 @@ def rollout(pretrained: Path, states: np.ndarray) -> np.ndarray:
     return torch.cat(out).numpy()
 
 
-def test_window_dataset_matches_lerobot_dataset(tmp_path):
+@pytest.mark.parametrize(
+    ("state", "action"),
+    [(range(10), range(10)), (None, range(16)), (range(-1, 1), range(-1, 15))],
+    ids=["bc_rnn", "act", "diffusion"],
+)
+def test_window_dataset_matches_lerobot_dataset(tmp_path, state, action):
     rng = np.random.default_rng(1)
     eps = [
         (
@@ -66,12 +71,14 @@ def test_window_dataset_matches_lerobot_dataset(tmp_path):
         for n in (7, 12)
     ]
     root = write_episodes(tmp_path / "ds", eps)
-    fast = WindowDataset(root, ["observation.state", "action"], 10)
-    deltas = [i / 20 for i in range(10)]
+    fast = WindowDataset(root, {"observation.state": state, "action": action})
+    offsets = {"observation.state": state, "action": action}
     slow = LeRobotDataset(
-        "local/test", root=root, delta_timestamps={"observation.state": deltas, "action": deltas}
+        "local/test",
+        root=root,
+        delta_timestamps={k: [i / 20 for i in v] for k, v in offsets.items() if v is not None},
     )
-    assert len(fast) == len(slow) == 19
+    assert len(fast) == len(slow) == 19 and set(fast[0]) <= set(slow[0])
     for i in (0, 3, 6, 7, 18):
         a, b = fast[i], slow[i]
         for key, value in a.items():

@@ -1,9 +1,11 @@
 """Weighted sampling of training windows by data class (docs/architecture.md, "Weighting", "Sampling").
 
-A sampling unit is the window of ``seq_length`` frames that starts at a frame (windows running past
-the episode end are padded, as LeRobot's ``*_is_pad`` masks do), so there is one unit per frame of the
-episodes kept by the memory. Every unpadded timestep ``t`` of a window carries the weight
-``w(c_t) = P*(c_t) / P(c_t)`` of its frame's class; the window's weight mass is ``W(s) = sum_t w(c_t)``.
+A sampling unit is a dataset item: the frame ``i`` a policy's window is anchored at, whose loss sees
+the ``seq_length`` frames from ``i + window_start`` on (the policy's action offsets: ``0..9`` for
+``bc_rnn``, ``0..99`` for ACT, ``-1..14`` for Diffusion; frames outside the episode are padding, as
+LeRobot's ``*_is_pad`` masks say), so there is one unit per frame of the episodes kept by the memory.
+Every unpadded timestep ``t`` of a window carries the weight ``w(c_t) = P*(c_t) / P(c_t)`` of its
+frame's class; the window's weight mass is ``W(s) = sum_t w(c_t)``.
 
 - ``loss`` mode (the reference code's way) draws windows uniformly and multiplies each timestep's
   loss by ``w(c_t)``.
@@ -46,6 +48,7 @@ class SiriusSampler(Sampler[int]):
         weighting: WeightingConfig,
         *,
         seq_length: int = 1,
+        window_start: int = 0,
         episodes: list[int] | np.ndarray | None = None,
         dataset_index: np.ndarray | None = None,
         num_samples: int | None = None,
@@ -58,6 +61,7 @@ class SiriusSampler(Sampler[int]):
         self.weighting = weighting
         self.mode = Mode(weighting.mode)
         self.seq_length = seq_length
+        self.window_start = window_start
         self.seed = seed
         keep = (
             np.ones(len(labels), dtype=bool) if episodes is None else np.isin(labels.episode_index, episodes)
@@ -80,16 +84,19 @@ class SiriusSampler(Sampler[int]):
         ep = kept.episode_index
         starts = np.r_[0, np.flatnonzero(np.diff(ep)) + 1]
         ends = np.r_[starts[1:], ep.size]
+        self._episode_start = np.zeros(size, dtype=np.int64)
+        self._episode_start[kept.index] = np.repeat(kept.index[starts], ends - starts)
         self._episode_end = np.zeros(size, dtype=np.int64)
         self._episode_end[kept.index] = np.repeat(kept.index[ends - 1] + 1, ends - starts)
         self._class_weight = np.r_[self.weights.weight, 0.0]
         # W(s) from running sums of frame weights within each episode (rows are episode-contiguous).
         frame_weight = self._class_weight[kept.data_class]
         running = np.r_[0.0, np.cumsum(frame_weight)]
-        row = np.arange(len(kept))
-        window_end = np.minimum(row + self.seq_length, np.repeat(ends, ends - starts))
+        first = np.arange(len(kept)) + self.window_start
+        lo = np.maximum(first, np.repeat(starts, ends - starts))
+        hi = np.maximum(np.minimum(first + self.seq_length, np.repeat(ends, ends - starts)), lo)
         self._mass = np.zeros(size)
-        self._mass[kept.index] = running[window_end] - running[row]
+        self._mass[kept.index] = running[hi] - running[lo]
         self._mean_mass = float(self._mass[kept.index].mean())
 
     @staticmethod
@@ -148,10 +155,10 @@ class SiriusSampler(Sampler[int]):
         return self.num_samples
 
     def _window_classes(self, start: np.ndarray) -> np.ndarray:
-        """(B, seq_length) classes of the windows starting at absolute ``start`` (padding: NUM_CLASSES)."""
-        frames = start[:, None] + np.arange(self.seq_length)
-        valid = frames < self._episode_end[start][:, None]
-        return np.where(valid, self._class_of[np.minimum(frames, self._class_of.size - 1)], NUM_CLASSES)
+        """(B, seq_length) classes of the windows of the units at absolute ``start`` (padding: 4)."""
+        frames = start[:, None] + self.window_start + np.arange(self.seq_length)
+        valid = (frames >= self._episode_start[start][:, None]) & (frames < self._episode_end[start][:, None])
+        return np.where(valid, self._class_of[np.clip(frames, 0, self._class_of.size - 1)], NUM_CLASSES)
 
     def timestep_weights(self, index: torch.Tensor) -> torch.Tensor:
         """Loss weights (B, seq_length) of the windows starting at absolute frame ``index``.
