@@ -23,6 +23,9 @@ from lerobot.utils.control_utils import predict_action
 from lerobot_sirius.errors import SiriusDataError
 
 CONFIG_FILE = "config.json"
+# Policies whose state is a recurrent memory of the whole episode (they are stepped every frame, the
+# operator's included); every other policy's state is a queue of planned actions (see ``replan``).
+RECURRENT_TYPES = ("bc_rnn",)
 
 
 def _dataset_shape(feature: dict, visual: bool) -> tuple[int, ...]:
@@ -83,6 +86,13 @@ class LoadedPolicy:
         self.policy.reset()
         self.preprocessor.reset()
         self.postprocessor.reset()
+
+    def replan(self) -> None:
+        """Control changed hands: drop the actions an action-chunking policy (ACT, Diffusion, ...) still
+        has queued, planned for a state that no longer holds, so that its next proposal is planned from
+        the current observation. A recurrent policy keeps its state."""
+        if self.config.type not in RECURRENT_TYPES:
+            self.policy.reset()
 
     def propose(
         self, observation: dict[str, np.ndarray], task: str, robot_type: str | None = None

@@ -136,3 +136,63 @@ def test_trains_on_a_round_dataset_with_sirius_weights_and_logs_class_shares(tmp
     shares = np.mean([[log[name] for name in CLASS_LABELS] for log in logs], axis=0)
     assert shares[I] > 0.3 and shares.sum() == pytest.approx(1.0)  # P*(intv) = 0.5 targets, not 8/40
     assert (out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
+
+
+def saved_lift_act(path: Path) -> Path:
+    """A randomly initialised tiny ACT for robosuite Lift (low-dim), saved the LeRobot way."""
+    from lerobot.policies.factory import make_pre_post_processors
+
+    from lerobot_sirius.envs.robosuite_env import ENV_STATE_DIMS, STATE_NAMES
+
+    torch.manual_seed(0)
+    dims = {"observation.state": len(STATE_NAMES), "observation.environment_state": ENV_STATE_DIMS["Lift"]}
+    inputs = {
+        "observation.state": PolicyFeature(type=FeatureType.STATE, shape=(dims["observation.state"],)),
+        "observation.environment_state": PolicyFeature(
+            type=FeatureType.ENV, shape=(dims["observation.environment_state"],)
+        ),
+    }
+    config = ACTConfig(chunk_size=8, n_action_steps=8, dim_model=32, n_heads=2, dim_feedforward=64,
+                       n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8,
+                       input_features=inputs,
+                       output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(7,))},
+                       device="cpu")
+    dims["action"] = 7
+    stats = {key: {"mean": torch.zeros(n), "std": torch.ones(n)} for key, n in dims.items()}
+    pre, post = make_pre_post_processors(config, dataset_stats=stats)
+    for part in (ACTPolicy(config), pre, post):
+        part.save_pretrained(path)
+    return path
+
+
+def test_a_deployed_act_replans_at_every_takeover_and_hand_back(tmp_path, monkeypatch):
+    from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
+    from lerobot_sirius.recording import RecordConfig, record
+    from lerobot_sirius.recording.config import RecordDatasetConfig
+    from lerobot_sirius.references import PolicyRef
+    from lerobot_sirius.testing.fakes import ScriptedOperatorConfig
+
+    queued = []  # actions still queued each time the robot's policy is asked for one
+    select_action = ACTPolicy.select_action
+
+    def spy(self, batch, *args, **kwargs):
+        queued.append(len(self._action_queue))
+        return select_action(self, batch, *args, **kwargs)
+
+    monkeypatch.setattr(ACTPolicy, "select_action", spy)
+    takeover = ScriptedOperatorConfig(takeovers=[(5, 12)], action=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0))
+    cfg = RecordConfig(
+        env=RobosuiteEnvConfig(task="Lift", episode_length=20, render_mode=None),
+        teleop=takeover,
+        policy=PolicyRef(path=saved_lift_act(tmp_path / "act")),
+        dataset=RecordDatasetConfig(root=tmp_path / "round1", round=1, num_episodes=1, video=False,
+                                    keep_failed=True),
+    )
+    summary = record(cfg)
+    assert summary["episodes_saved"] == 1
+    # frames 0-4 robot (plan at 0), 5 the takeover, 6-11 operator, 12 hand-back (asked twice), 13-19
+    assert len(queued) == 21
+    assert queued[0] == 0 and queued[1:6] == [7, 6, 5, 4, 3]
+    assert queued[6] == 0  # the first step after the takeover plans afresh
+    assert queued[13] == 0  # the hand-back's second proposal, from the current observation
+    assert queued[14:] == [7, 6, 5, 4, 3, 2, 1]

@@ -5,7 +5,9 @@ One loop drives every robot through LeRobot's ``Robot`` interface; simulation is
 code path as a real arm. Each step: observe, let the policy propose (it is stepped even while the
 operator drives, so its recurrent state follows the episode), ask the operator whether they take
 over, act, record the frame with its class (DEMO without a policy; INTV or ROBOT with one). PREINTV is
-derived when the episode is saved. ``record(cfg)`` is the Python entry point (the rounds command
+derived when the episode is saved. When control changes hands, an action-chunking policy drops its
+queued actions (``LoadedPolicy.replan``); at a hand-back it proposes again from the current
+observation, so the robot never executes a plan made before or during the intervention. ``record(cfg)`` is the Python entry point (the rounds command
 calls it); it returns a summary dict.
 """
 
@@ -227,6 +229,7 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
     if s.policy is not None:
         s.policy.reset()
     horizon, streak, intv, any_success = s.horizon(), 0, 0, False
+    operator_active = False
     for t in range(horizon):
         s.rate.start_step()
         with s.rate.phase("robot"):
@@ -239,7 +242,13 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
                 proposal = s.policy.propose(obs_frame, s.task, s.robot.robot_type)
         with s.rate.phase("operator"):
             command = s.teleop.gate(obs_frame, proposal)
-            action, data_class = choose_action(command, proposal, s.teleop, s.action_names)
+        if s.policy is not None and command.active != operator_active:
+            operator_active = command.active
+            with s.rate.phase("policy"):
+                s.policy.replan()
+                if not command.active:  # handed back: act on a plan from this observation
+                    proposal = s.policy.propose(obs_frame, s.task, s.robot.robot_type)
+        action, data_class = choose_action(command, proposal, s.teleop, s.action_names)
         with s.rate.phase("robot"):
             s.robot.send_action(dict(zip(s.action_names, action.tolist(), strict=True)))
         reward, success = (s.robot.last_reward, s.robot.last_success) if s.episodic else (0.0, False)
