@@ -21,13 +21,13 @@ from lerobot_sirius.rounds.report import RESULT_FIELDS
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lift_tiny.yaml"
 
 
-def rounds_command(out: Path, *flags: str) -> list[str]:
+def rounds_command(out: Path, *flags: str, config: Path = CONFIG) -> list[str]:
     return [
         sys.executable,
         "-m",
         "lerobot_sirius",
         "rounds",
-        f"--config_path={CONFIG}",
+        f"--config_path={config}",
         f"--output_dir={out}",
         *flags,
     ]
@@ -93,6 +93,20 @@ def test_tiny_run_writes_every_output(finished_run):
         # the sizes of configs/lift_tiny.yaml, and the inputs of the recorded low-dim dataset
         assert (policy.config.rnn_hidden_dim, policy.config.rnn_num_layers) == (64, 1)
         assert set(policy.config.input_features) == {"observation.state", "observation.environment_state"}
+
+
+def test_rounds_run_lerobots_act_end_to_end(tmp_path):
+    out = tmp_path / "act"
+    done = subprocess.run(rounds_command(out, config=CONFIG.with_name("lift_tiny_act.yaml")),
+                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert done.returncode == 0, done.stderr[-3000:]
+    results = json.loads((out / "results.json").read_text())
+    assert [r["round"] for r in results["rounds"]] == [0, 1, 2]
+    for name in ("policy_001", "policy_002", "policy_003"):
+        saved = json.loads((out / "policies" / name / "checkpoints" / "last" / "pretrained_model"
+                            / "config.json").read_text())  # fmt: skip
+        assert saved["type"] == "act" and saved["chunk_size"] == 8
+    assert DataClass.INTV in read_labels(out / "rounds" / "round_001").data_class
 
 
 def test_data_from_trains_iwr_fine_tuned_on_another_runs_rounds(finished_run, tmp_path):

@@ -7,8 +7,8 @@ operator drives, so its recurrent state follows the episode), ask the operator w
 over, act, record the frame with its class (DEMO without a policy; INTV or ROBOT with one). PREINTV is
 derived when the episode is saved. When control changes hands, an action-chunking policy drops its
 queued actions (``LoadedPolicy.replan``); at a hand-back it proposes again from the current
-observation, so the robot never executes a plan made before or during the intervention. ``record(cfg)`` is the Python entry point (the rounds command
-calls it); it returns a summary dict.
+observation, so the robot never executes a plan made before or during the intervention.
+``record(cfg)`` is the Python entry point (the rounds command calls it); it returns a summary dict.
 """
 
 from __future__ import annotations
