@@ -20,12 +20,15 @@ COMMANDS: dict[str, str] = {
     "memory": "plan or apply episode eviction to a fixed-size memory",
     "eval": "autonomous success rate (95 % CI) of a policy or the scripted expert in simulation",
     "record": "record demonstrations or a gated deployment (operator takes over) into a round dataset",
-    "train": "train a policy (bc_rnn) with Sirius weighting on LeRobot's training loop",
+    "train": "train a policy (bc_rnn, act, diffusion) with Sirius weighting on LeRobot's training loop",
     "rounds": "warm start + rounds of gated deployment and learning (the paper's protocol)",
     "viz": "rerun: intervention timelines, workload per round, rollout playback",
     "push": "push a round/memory dataset or a trained policy to a hub",
     "pull": "pull a dataset or a policy from a hub into a local root",
+    "import": "turn a dataset recorded with lerobot-record into round-0 demonstrations",
 }
+# Commands whose module name differs from the command (``import`` is a Python keyword).
+MODULES: dict[str, str] = {"import": "import_demos"}
 
 # Boolean switches that may be given bare (``--json``) as well as draccus-style (``--json=true``).
 BARE_SWITCHES = ("--json", "--resume", "--serve")
@@ -59,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lerobot-sirius: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
         return 2
     setup_console(verbose)
-    module = importlib.import_module(f"lerobot_sirius.commands.{name}")
+    module = importlib.import_module(f"lerobot_sirius.commands.{MODULES.get(name, name)}")
     try:
         with stop_on_signals():
             return int(module.main(rest) or 0)

@@ -10,6 +10,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.testing.datasets import write_dataset
 
 D, R, I, P = (int(c) for c in DataClass)
@@ -151,3 +152,31 @@ def test_stats_warns_when_a_class_is_never_learned(tmp_path, capsys):
     assert len(report["warnings"]) == 1
     assert json.loads(run_inline(capsys, "stats", f"--dataset.root={root}", "--weighting.p_intv=0.2",
                                  "--json").stdout)["warnings"] == []  # fmt: skip
+
+
+def test_import_turns_a_lerobot_record_dataset_into_round_zero_demos(tmp_path, capsys):
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (3,), "names": None},
+        "action": {"dtype": "float32", "shape": (2,), "names": None},
+    }
+    recorded = LeRobotDataset.create("user/pick", fps=10, features=features, root=tmp_path / "pick",
+                                     use_videos=False)
+    rng = np.random.default_rng(0)
+    for length in (4, 6):
+        for _ in range(length):
+            recorded.add_frame({"observation.state": rng.standard_normal(3).astype(np.float32),
+                                "action": rng.standard_normal(2).astype(np.float32), "task": "pick"})
+        recorded.save_episode()
+    recorded.finalize()
+    out = tmp_path / "round0"
+    assert main(["import", f"--dataset.root={tmp_path / 'pick'}", "--dataset.repo_id=user/pick",
+                 f"--output.root={out}"]) == 0
+    assert "2 episodes, 10 frames, all DEMO, round 0" in capsys.readouterr().out
+    labels = read_labels(out)
+    assert labels.data_class.tolist() == [DataClass.DEMO] * 10 and labels.round.tolist() == [0] * 10
+    before = LeRobotDataset("user/pick", root=tmp_path / "pick")
+    after = LeRobotDataset("local/round0", root=out)
+    for key in ("observation.state", "action"):
+        np.testing.assert_array_equal(np.stack(before.hf_dataset[key]), np.stack(after.hf_dataset[key]))
+    assert main(["import", f"--dataset.root={out}", f"--output.root={tmp_path / 'again'}"]) == 1
+    assert "already a Sirius round dataset" in capsys.readouterr().err

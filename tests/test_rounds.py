@@ -109,6 +109,32 @@ def test_rounds_run_lerobots_act_end_to_end(tmp_path):
     assert DataClass.INTV in read_labels(out / "rounds" / "round_001").data_class
 
 
+def plain_lerobot_copy(sirius_root: Path, out: Path) -> Path:
+    """The dataset as ``lerobot-record`` would have written it: no ``class`` or ``round`` column."""
+    from lerobot.datasets.dataset_tools import modify_features
+
+    dataset = LeRobotDataset("local/source", root=sirius_root)
+    modify_features(dataset, remove_features=["class", "round"], output_dir=out, repo_id="local/plain")
+    return out
+
+
+def test_rounds_start_from_a_lerobot_record_dataset_and_the_users_trained_policy(finished_run, tmp_path):
+    source, _ = finished_run
+    demos = plain_lerobot_copy(source / "rounds" / "round_000", tmp_path / "plain")
+    given = source / "policies" / "policy_001" / "checkpoints" / "last" / "pretrained_model"
+    out = tmp_path / "given"
+    flags = [f"--warm_start.dataset={demos}", f"--warm_start.policy={given}", "--rounds=1", "--rerun=false"]
+    done = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    round0 = read_labels(out / "rounds" / "round_000")
+    assert set(round0.data_class.tolist()) == {DataClass.DEMO} and set(round0.round.tolist()) == {0}
+    pi_1 = out / "policies" / "policy_001" / "checkpoints" / "last" / "pretrained_model"
+    assert (pi_1 / "model.safetensors").read_bytes() == (given / "model.safetensors").read_bytes()
+    assert json.loads((out / "stages" / "train_policy_001.json").read_text())["given"] == str(given)
+    deployed = json.loads((out / "stages" / "record_round_001.json").read_text())
+    assert deployed["deployed_policy"] == "policy_001" and (out / "policies" / "policy_002").is_dir()
+
+
 def test_data_from_trains_iwr_fine_tuned_on_another_runs_rounds(finished_run, tmp_path):
     source, _ = finished_run
     out = tmp_path / "iwr"

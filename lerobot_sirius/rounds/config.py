@@ -13,6 +13,7 @@ from lerobot_sirius.data.weighting import Scheme, WeightingConfig
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimEnvConfig
 from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
+from lerobot_sirius.policy_loading import check_policy_path
 from lerobot_sirius.teleop.config import GatedTeleopConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 
@@ -42,10 +43,19 @@ METHOD_SCHEMES = {Method.SIRIUS: Scheme.SIRIUS, Method.IWR: Scheme.IWR, Method.B
 
 @dataclass
 class WarmStartConfig:
-    """Round 0: M demonstrations by the operator's expert, or an existing demo dataset."""
+    """Round 0: M demonstrations by the operator's expert, or an existing demo dataset; and pi_1."""
 
     num_demos: int = 30
+    # Demonstrations recorded elsewhere: a Sirius round dataset is copied, a plain LeRobotDataset
+    # (``lerobot-record``) is imported with every frame DEMO (``lerobot-sirius import``).
     dataset: Path | None = None
+    # A policy already trained on those demonstrations (a ``pretrained_model`` folder) deployed as pi_1
+    # instead of training one; later rounds train the run's ``policy`` config as usual.
+    policy: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.policy is not None:
+            check_policy_path(self.policy, "--warm_start.policy")
 
 
 @dataclass

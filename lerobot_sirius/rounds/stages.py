@@ -16,7 +16,10 @@ from pathlib import Path
 import numpy as np
 import torch
 from lerobot.configs.policies import PreTrainedConfig
+from lerobot.utils.constants import CHECKPOINTS_DIR, PRETRAINED_MODEL_DIR
+from lerobot.utils.train_utils import update_last_checkpoint
 
+from lerobot_sirius.data.importing import import_demonstrations, is_round_dataset
 from lerobot_sirius.data.memory import MemoryConfig
 from lerobot_sirius.data.memory_store import update_memory
 from lerobot_sirius.data.round_dataset import load_info, read_episodes, read_labels
@@ -122,9 +125,13 @@ def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
         return
     with layout.running(stage):
         start = time.perf_counter()
-        if cfg.warm_start.dataset is not None:
+        given = cfg.warm_start.dataset
+        if given is not None:
             shutil.rmtree(root, ignore_errors=True)
-            shutil.copytree(cfg.warm_start.dataset, root)
+            if is_round_dataset(given):
+                shutil.copytree(given, root)
+            else:
+                import_demonstrations(given, local_repo_id(given), root)
         else:
             missing = cfg.warm_start.num_demos - recorded_episodes(root)
             if missing > 0:
@@ -219,12 +226,26 @@ def policy_config(cfg: RoundsConfig, layout: RunLayout, k: int) -> PreTrainedCon
     return dataclasses.replace(cfg.policy)
 
 
+def adopt_policy(given: Path, run: Path) -> None:
+    """A policy trained elsewhere becomes the run's checkpoint 0 (and ``last``) of ``run``."""
+    checkpoint = run / CHECKPOINTS_DIR / f"{0:06d}"
+    shutil.rmtree(run, ignore_errors=True)
+    shutil.copytree(given, checkpoint / PRETRAINED_MODEL_DIR)
+    update_last_checkpoint(checkpoint)
+
+
 def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
-    """Train pi_k on the memory after round k-1, continuing from a checkpoint if one exists."""
+    """Train pi_k on the memory after round k-1, continuing from a checkpoint if one exists (pi_1 may
+    be a policy the user trained before: ``warm_start.policy``)."""
     stage, run = train_stage(k), layout.policy_run(k)
     if layout.done(stage):
         return
     with layout.running(stage):
+        if k == 1 and cfg.warm_start.policy is not None:
+            adopt_policy(cfg.warm_start.policy, run)
+            info = {"steps": 0, "train_time_s": 0.0, "given": str(cfg.warm_start.policy)}
+            layout.finish(stage, info, [layout.policy(k) / "model.safetensors"])
+            return
         resume = (run / "checkpoints" / "last").is_dir()
         if run.exists() and not resume:
             shutil.rmtree(run)
