@@ -127,6 +127,29 @@ def test_nut_assembly_expert_recovers_from_an_arm_locked_straight():
     assert success and not expert.outstretched(env) and expert.recoveries == 1
 
 
+def test_a_badly_held_nut_over_the_peg_is_set_down_clear_of_it():
+    env = RobosuiteEnv(task="NutAssemblySquare")
+    expert = make_expert("NutAssemblySquare")
+    env.reset(seed=0)
+    expert.reset(0)
+    while expert.stage(env) < 2:  # carried over the peg
+        env.step(expert.act(env))
+    geometry = expert.config.geometry
+    twist, geometry.regrasp_twist = geometry.regrasp_twist, 0.0  # from here the grasp counts as bad
+    while expert.phase != "let_go":
+        env.step(expert.act(env))
+    peg = env.sim_env.sim.data.body_xpos[env.sim_env.peg1_body_id]
+    assert np.linalg.norm(env.raw_obs["SquareNut_pos"][:2] - peg[:2]) >= geometry.set_down_clearance - 0.01
+    geometry.regrasp_twist = twist
+    success = False
+    for _ in range(300):
+        _, _, terminated, _, info = env.step(expert.act(env))
+        success = bool(info["is_success"])
+        if terminated:
+            break
+    assert success and expert.regrasps == 1
+
+
 def test_a_nut_jammed_over_the_peg_is_lifted_first_and_only_a_second_jam_goes_home():
     env = RobosuiteEnv(task="NutAssemblySquare")
     expert = make_expert("NutAssemblySquare")

@@ -51,6 +51,10 @@ class NutGeometry:
     regrasp_twist: float = 0.35
     max_regrasps: int = 2
     rest_clearance: float = 0.015  # metres above its resting height at which a nut counts as set down
+    # A nut is set down at least this far (metres, centre to peg axis) from the peg, moved towards the
+    # robot first if need be: lowered next to the peg it lands tilted on the peg's foot, out of reach
+    # of a clean grasp, and at the far side the arm is near the end of its reach.
+    set_down_clearance: float = 0.1
     half_thickness: float = 0.01  # the nut's centre above the table when it lies flat
 
 
@@ -122,6 +126,9 @@ class NutAssemblySquareExpert(ScriptedExpert):
         if self.phase != "let_go" and grasped and not lowered:
             self.phase = "set_down"
             target = eef - np.array([0.0, 0.0, nut_z - rest_z])
+            shift = self._clear_of_peg(env)
+            if shift is not None:  # over to a clear spot first, at the height it is carried
+                target = eef + shift
             action = self.servo(env, target, self.eef_yaw(env), GRIPPER_CLOSE)
             action[3:6] = 0.0  # no turning: the nut is barely held
             return action
@@ -132,6 +139,19 @@ class NutAssemblySquareExpert(ScriptedExpert):
             self.regrasps += 1
         return self.servo(env, eef + np.array([0.0, 0.0, self.style.hover_height]), self.eef_yaw(env),
                           GRIPPER_OPEN)
+
+    def _clear_of_peg(self, env: RobosuiteEnv) -> np.ndarray | None:
+        """The horizontal move, towards the robot's base, that takes the nut ``set_down_clearance`` from
+        the peg (None once it is that far)."""
+        nut = env.raw_obs["SquareNut_pos"]
+        peg = self._peg_pos(env)
+        gap = float(np.linalg.norm(nut[:2] - peg[:2]))
+        needed = self.config.geometry.set_down_clearance - gap
+        if needed <= self.config.control.deadband:
+            return None
+        inward = self._base_pos(env)[:2] - nut[:2]
+        inward /= max(float(np.linalg.norm(inward)), 1e-6)
+        return np.array([*(inward * (needed + self.config.control.deadband)), 0.0])
 
     def _peg_pos(self, env: RobosuiteEnv) -> np.ndarray:
         sim_env = env.sim_env
@@ -182,12 +202,13 @@ class NutAssemblySquareExpert(ScriptedExpert):
         eef_yaw = self.eef_yaw(env)
         # Any quarter turn fits the square peg; the handle must not point away from the robot (out of
         # reach); of the rest, prefer a short turn that leaves the wrist near its neutral heading, and
-        # never one that would wind the wrist against its joint limit. After a recovery, the handle
-        # towards the robot comes first (a sideways handle can leave the peg just out of reach).
+        # never one that would wind the wrist against its joint limit. After a recovery or a regrasp,
+        # the handle towards the robot comes first (a sideways handle can leave the peg just out of reach).
         turns = {nearest_equivalent(h, nut_yaw, 2 * np.pi) - nut_yaw: h for h in geometry.handle_headings}
 
         def cost(turn: float) -> float:
-            detour = 2 * np.pi if self.recoveries and turns[turn] != geometry.reach_heading else 0.0
+            replanned = self.recoveries or self.regrasps
+            detour = 2 * np.pi if replanned and turns[turn] != geometry.reach_heading else 0.0
             return abs(turn) + abs(eef_yaw + turn) + detour
 
         yaw_error = self.choose_turn(env, list(turns), cost=cost)
