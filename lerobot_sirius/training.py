@@ -18,6 +18,11 @@ dataset and policy factories, the policy's optimizer and scheduler presets, ``up
 
 Resume restores the step, optimizer, scheduler and RNG state from the last checkpoint and restarts
 the sampler's draw stream at draw ``step * batch_size``, so a resumed run draws the same batches.
+
+Several processes (``accelerate launch --multi_gpu``, ``torchrun``): each process draws its own part
+of the one global stream of weighted draws (see the sampler), trains on ``batch_size`` windows per
+step (the global batch is ``batch_size x processes``, LeRobot's convention), and only the main process
+logs, writes ``train_log.jsonl`` (which records the number of processes) and saves checkpoints.
 """
 
 from __future__ import annotations
@@ -35,7 +40,7 @@ from pathlib import Path
 
 import draccus
 import torch
-from accelerate import Accelerator
+from accelerate import Accelerator, PartialState
 from lerobot.configs.default import DatasetConfig, WandBConfig
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.train import TrainPipelineConfig
@@ -351,13 +356,20 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
     Also returns the number of frames and episodes in the memory view, for LeRobot's metrics line.
     """
     out = resolve_output_dir(cfg)
-    root, repo_id = resolve_dataset(cfg.dataset, out)
+    with loading_checkpoint(out, cfg.resume):
+        policy_cfg = build_policy_config(cfg, out)
+    device = torch.device(policy_cfg.device)
+    processes = PartialState(cpu=device.type == "cpu")
+    if processes.num_processes > 1 and cfg.output_dir is None:
+        raise SiriusDataError("--output_dir is needed when training on several processes")
+    processes.wait_for_everyone()  # every process has checked the folder before the first one writes
+    with processes.main_process_first():  # the main process merges the rounds, the others reuse them
+        root, repo_id = resolve_dataset(cfg.dataset, out)
     set_seed(cfg.seed)
     labels = read_labels(root)
     plan = plan_memory(EpisodeTable.from_labels(labels), cfg.memory)
     meta = LeRobotDatasetMetadata(repo_id, root=root)
     with loading_checkpoint(out, cfg.resume):
-        policy_cfg = build_policy_config(cfg, out)
         if policy_cfg.pretrained_path is None:
             policy_cfg.input_features = policy_inputs(meta, cfg.inputs)
         logging.info("policy inputs: %s", ", ".join(policy_cfg.input_features))
@@ -371,6 +383,7 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
             step, optimizer, scheduler = load_training_state(
                 last_checkpoint(out).resolve(), optimizer, scheduler
             )
+    accelerator = Accelerator(step_scheduler_with_optimizer=False, cpu=device.type == "cpu")
     kept_frames = int(labels.in_episodes(plan.kept).index.size)
     window_start, window_length = action_window(policy_cfg)
     sampler = SiriusSampler(
@@ -381,10 +394,18 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
         episodes=plan.kept,
         num_samples=cfg.batch_size * math.ceil(kept_frames / cfg.batch_size),
         seed=cfg.seed,
+        rank=accelerator.process_index,
+        world_size=accelerator.num_processes,
     )
     sampler.set_start(step * cfg.batch_size)
-    log_weights(sampler, plan, root)
-    device = torch.device(policy_cfg.device)
+    if accelerator.is_main_process:
+        log_weights(sampler, plan, root)
+        logging.info(
+            "processes: %d (batch %d per process, %d in all)",
+            accelerator.num_processes,
+            cfg.batch_size,
+            cfg.batch_size * accelerator.num_processes,
+        )
     loader = torch.utils.data.DataLoader(
         build_dataset(cfg, lr_cfg, policy_cfg, root),
         batch_size=cfg.batch_size,
@@ -393,7 +414,6 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
         pin_memory=device.type == "cuda",
         prefetch_factor=2 if cfg.num_workers > 0 else None,
     )
-    accelerator = Accelerator(step_scheduler_with_optimizer=False, cpu=device.type == "cpu")
     policy, optimizer = accelerator.prepare(policy, optimizer)
     run = Run(
         cfg=dataclasses.replace(cfg, policy=policy_cfg, output_dir=out),
@@ -447,10 +467,11 @@ def save(run: Run) -> Path:
 def train(cfg: TrainConfig) -> Path:
     """Train (or resume) and return the ``pretrained_model`` folder of the last checkpoint."""
     run, frames, episodes = setup(cfg)
-    wandb_logger = WandBLogger(run.lerobot_cfg) if cfg.wandb.enable and cfg.wandb.project else None
+    main = run.accelerator.is_main_process
+    wandb_logger = WandBLogger(run.lerobot_cfg) if cfg.wandb.enable and cfg.wandb.project and main else None
     tracker = make_tracker(cfg, frames, episodes, run.step, run.accelerator)
     batches = cycle(run.loader)
-    progress = tqdm(total=cfg.steps, initial=run.step, desc="train", unit="step")
+    progress = tqdm(total=cfg.steps, initial=run.step, desc="train", unit="step", disable=not main)
     checkpoint = last_checkpoint(run.out) if cfg.resume else None
     with logging_redirect_tqdm():
         try:
@@ -484,17 +505,22 @@ def run_steps(
         run.step += 1
         tracker.step()
         progress.update(1)
-        if run.step % cfg.log_freq == 0 or run.step == cfg.steps:
+        main = run.accelerator.is_main_process
+        if main and (run.step % cfg.log_freq == 0 or run.step == cfg.steps):
             logging.info(tracker)
-            append_log(run.out / TRAIN_LOG_NAME, tracker.to_dict())
+            record = {**tracker.to_dict(), "processes": run.accelerator.num_processes}
+            append_log(run.out / TRAIN_LOG_NAME, record)
             progress.set_postfix_str(f"loss={tracker.loss.avg:.3f}")
             if wandb_logger:
                 wandb_logger.log_dict({**tracker.to_dict(), **output}, run.step)
             tracker.reset_averages()
         if run.step % cfg.save_freq == 0 or run.step == cfg.steps:
-            checkpoint = save(run)
-            if wandb_logger and not cfg.wandb.disable_artifact:
-                wandb_logger.log_policy(checkpoint)
+            checkpoint = get_step_checkpoint_dir(run.out, cfg.steps, run.step)
+            if main:
+                save(run)
+                if wandb_logger and not cfg.wandb.disable_artifact:
+                    wandb_logger.log_policy(checkpoint)
+            run.accelerator.wait_for_everyone()
     return checkpoint
 
 

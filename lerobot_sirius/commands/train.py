@@ -3,7 +3,8 @@
 Flags follow LeRobot: ``--policy.type=bc_rnn`` trains from scratch, ``--policy.path=DIR`` fine-tunes
 a saved policy (further ``--policy.*`` flags override its config), and ``--resume=true
 --output_dir=DIR`` continues a run from its last checkpoint with the flags saved there (flags given
-again override them, e.g. a larger ``--steps``).
+again override them, e.g. a larger ``--steps``). Several processes: launch it with ``accelerate launch
+--multi_gpu --num_processes=N`` or ``torchrun --nproc_per_node=N`` (see ``lerobot_sirius.training``).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import logging
 from pathlib import Path
 
 import draccus
+from accelerate import PartialState
 from lerobot.configs import parser
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.constants import PRETRAINED_MODEL_DIR
@@ -39,6 +41,7 @@ def parse_config(argv: list[str]) -> TrainConfig:
 def main(argv: list[str]) -> int:
     cfg = parse_config(argv)
     pretrained = train(cfg)
-    logging.info("last checkpoint: %s", pretrained)
-    print(pretrained)
+    if PartialState().is_main_process:  # once, also when several processes train
+        logging.info("last checkpoint: %s", pretrained)
+        print(pretrained)
     return 0

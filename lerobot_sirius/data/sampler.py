@@ -18,7 +18,11 @@ frame's class; the window's weight mass is ``W(s) = sum_t w(c_t)``.
 
 Draws are inverse-CDF lookups in a table built once (O(N)), vectorised over a whole epoch. The draw
 stream is a pure function of ``seed`` and the draw number, so a resumed run continues exactly where
-the saved one stopped (``set_start``).
+the saved one stopped (``set_start``). Under several training processes (``accelerate``, ``torchrun``)
+there is one global stream and process ``rank`` of ``world_size`` takes every ``world_size``-th draw
+from position ``rank`` on: the processes see distinct draws that together are the one-process stream,
+so the class shares over all of them follow the targets, and each process's batch is
+``batch_size`` (LeRobot's convention: the global batch is ``batch_size x processes``).
 
 Indices are positions valid for the dataset object the sampler serves: LeRobot 0.4.4's
 ``EpisodeAwareSampler`` yields absolute frame indices, which point at the wrong frames once a dataset
@@ -53,6 +57,8 @@ class SiriusSampler(Sampler[int]):
         dataset_index: np.ndarray | None = None,
         num_samples: int | None = None,
         seed: int = 0,
+        rank: int = 0,
+        world_size: int = 1,
     ) -> None:
         if seq_length < 1:
             raise SiriusDataError(f"seq_length must be >= 1, got {seq_length}")
@@ -63,6 +69,9 @@ class SiriusSampler(Sampler[int]):
         self.seq_length = seq_length
         self.window_start = window_start
         self.seed = seed
+        if not 0 <= rank < world_size:
+            raise SiriusDataError(f"sampler rank {rank} is not within {world_size} processes")
+        self.rank, self.world_size = rank, world_size
         keep = (
             np.ones(len(labels), dtype=bool) if episodes is None else np.isin(labels.episode_index, episodes)
         )
@@ -138,11 +147,13 @@ class SiriusSampler(Sampler[int]):
         return self._class_of_position[np.asarray(positions, dtype=np.int64)]
 
     def epoch_draws(self, epoch: int) -> np.ndarray:
-        """All draws of one pass (``num_samples`` of them), a pure function of ``seed`` and ``epoch``."""
-        return self.draw(self.num_samples, np.random.default_rng([self.seed, epoch]))
+        """This process's draws of one pass (``num_samples`` of them): its share of the global pass of
+        ``num_samples * world_size`` draws, a pure function of ``seed`` and ``epoch``."""
+        rng = np.random.default_rng([self.seed, epoch])
+        return self.draw(self.num_samples * self.world_size, rng)[self.rank :: self.world_size]
 
     def set_start(self, draws_consumed: int) -> None:
-        """Make the next iteration continue the stream at draw number ``draws_consumed``."""
+        """Make the next iteration continue this process's stream after ``draws_consumed`` of its draws."""
         self._epoch, self._offset = divmod(int(draws_consumed), self.num_samples)
 
     def __iter__(self) -> Iterator[int]:

@@ -96,6 +96,10 @@ class RoundsTrainConfig:
     # Observation features of the policy (``train --inputs``); default: all but the object state
     # when cameras are used.
     inputs: list[str] | None = None
+    # Train each policy on several processes: the launcher's command, which gets ``-m lerobot_sirius
+    # train --config_path=...`` appended, e.g. '[accelerate,launch,--multi_gpu,--num_processes=4]' or
+    # '[torchrun,--standalone,--nproc_per_node=2]'. Unset: train in the rounds process itself.
+    launcher: list[str] | None = None
 
 
 class CheckpointChoice(StrEnum):

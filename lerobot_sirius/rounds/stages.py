@@ -10,9 +10,11 @@ import dataclasses
 import json
 import math
 import shutil
+import subprocess
 import time
 from pathlib import Path
 
+import draccus
 import numpy as np
 import torch
 from lerobot.configs.policies import PreTrainedConfig
@@ -269,9 +271,26 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
             inputs=cfg.train.inputs,
         )
         start = time.perf_counter()
-        train(train_cfg)
+        if cfg.train.launcher:
+            launch_training(cfg.train.launcher, train_cfg)
+        else:
+            train(train_cfg)
         info = {"steps": steps, "train_time_s": time.perf_counter() - start, "resumed": resume}
         layout.finish(stage, info, [layout.policy(k) / "model.safetensors"])
+
+
+def launch_training(launcher: list[str], train_cfg: TrainConfig) -> None:
+    """``lerobot-sirius train`` under ``launcher`` (several processes), from the stage's config file."""
+    config = train_cfg.output_dir.parent / f"{train_cfg.output_dir.name}_train_config.json"
+    config.parent.mkdir(parents=True, exist_ok=True)
+    with open(config, "w") as f, draccus.config_type("json"):
+        draccus.dump(train_cfg, f, indent=2)
+    command = [*launcher, "-m", "lerobot_sirius", "train", f"--config_path={config}"]
+    if train_cfg.resume:
+        command.append("--resume=true")
+    done = subprocess.run(command, stdin=subprocess.DEVNULL)
+    if done.returncode != 0:
+        raise SiriusDataError(f"--train.launcher: '{' '.join(command)}' exited with {done.returncode}")
 
 
 def evaluate_policy(cfg: RoundsConfig, path: Path, n_episodes: int, seed: int) -> dict:
