@@ -15,10 +15,13 @@ from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.keys import LOSS_WEIGHT_KEY
 from lerobot_sirius.data.labels import CLASS_LABELS, DataClass
+from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.sampler import SiriusSampler
 from lerobot_sirius.data.weighting import WeightingConfig
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.policies.weighted_loss import apply_loss_weights
 from lerobot_sirius.testing.datasets import Episode, write_dataset
+from lerobot_sirius.training import action_window
 
 D, R, I = DataClass.DEMO, DataClass.ROBOT, DataClass.INTV
 STATE, ENV, ACTION = 4, 3, 2
@@ -44,16 +47,19 @@ TINY = {
 }
 
 
-def tiny_policy(kind: str, use_vae: bool = True):
+def tiny_config(kind: str, use_vae: bool = True):
     if kind == "act":
-        config = ACTConfig(chunk_size=8, n_action_steps=8, dim_model=32, n_heads=2, dim_feedforward=64,
-                           n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8,
-                           use_vae=use_vae, input_features=INPUTS, output_features=OUTPUTS, device="cpu")
-        return ACTPolicy(config)
-    config = DiffusionConfig(horizon=8, n_action_steps=4, down_dims=(16, 32), diffusion_step_embed_dim=16,
-                             n_groups=4, kernel_size=3, num_train_timesteps=10, input_features=INPUTS,
-                             output_features=OUTPUTS, device="cpu")
-    return DiffusionPolicy(config)
+        return ACTConfig(chunk_size=8, n_action_steps=8, dim_model=32, n_heads=2, dim_feedforward=64,
+                         n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8,
+                         use_vae=use_vae, input_features=INPUTS, output_features=OUTPUTS, device="cpu")
+    return DiffusionConfig(horizon=8, n_action_steps=4, down_dims=(16, 32), diffusion_step_embed_dim=16,
+                           n_groups=4, kernel_size=3, num_train_timesteps=10, input_features=INPUTS,
+                           output_features=OUTPUTS, device="cpu")
+
+
+def tiny_policy(kind: str, use_vae: bool = True):
+    config = tiny_config(kind, use_vae)
+    return ACTPolicy(config) if kind == "act" else DiffusionPolicy(config)
 
 
 def tiny_batch(policy, batch_size: int = 3) -> dict[str, torch.Tensor]:
@@ -133,8 +139,16 @@ def test_trains_on_a_round_dataset_with_sirius_weights_and_logs_class_shares(tmp
     assert main(["train", *args]) == 0
     logs = [json.loads(line) for line in (out / "train_log.jsonl").read_text().splitlines()]
     assert len(logs) == 2 and all(np.isfinite(log["loss"]) for log in logs)
+    assert {log["processes"] for log in logs} == {1}
+    # the class shares of the weight mass the loss saw, against the loss mode's exact expectation
+    window_start, window_length = action_window(tiny_config(kind))
+    sampler = SiriusSampler(read_labels(root), WeightingConfig(mode="loss"), seq_length=window_length,
+                            window_start=window_start)
+    per_window = np.stack([sampler.class_mass(np.array([i])) for i in read_labels(root).index])
+    expected = sampler.draw_probabilities() @ per_window
     shares = np.mean([[log[name] for name in CLASS_LABELS] for log in logs], axis=0)
-    assert shares[I] > 0.3 and shares.sum() == pytest.approx(1.0)  # P*(intv) = 0.5 targets, not 8/40
+    np.testing.assert_allclose(shares, expected / expected.sum(), atol=0.08)  # 160 windows drawn
+    assert expected[I] / expected.sum() > 0.3  # P*(intv) = 0.5 steers the loss, not the 20 % of frames
     assert (out / "checkpoints" / "last" / "pretrained_model" / "model.safetensors").is_file()
 
 
