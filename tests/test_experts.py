@@ -86,10 +86,7 @@ def wrist(env) -> tuple[float, float]:
 
 
 def test_grasp_heading_turns_away_from_a_wrist_wound_to_its_limit():
-    env = RobosuiteEnv(task="NutAssemblySquare")
-    expert = make_expert("NutAssemblySquare")
-    env.reset(seed=0)
-    expert.reset(0)
+    env, expert = nut_assembly_episode()
     for _ in range(30):  # a policy turned the gripper clockwise, winding the wrist up
         env.step(np.array([0, 0, 0, 0, 0, -1, -1], dtype=np.float32))
     angle, limit = wrist(env)
@@ -106,11 +103,26 @@ def test_grasp_heading_turns_away_from_a_wrist_wound_to_its_limit():
         -np.radians(70), abs=1e-6)
 
 
-def test_nut_assembly_expert_recovers_from_an_arm_locked_straight():
+def nut_assembly_episode():
+    """A NutAssemblySquare environment and its expert, both reset with seed 0."""
     env = RobosuiteEnv(task="NutAssemblySquare")
     expert = make_expert("NutAssemblySquare")
     env.reset(seed=0)
     expert.reset(0)
+    return env, expert
+
+
+def finishes(env, expert, steps: int = 300) -> bool:
+    """Whether the expert, left to itself from here, solves the task within ``steps`` steps."""
+    for _ in range(steps):
+        _, _, terminated, _, info = env.step(expert.act(env))
+        if terminated:
+            break
+    return bool(info["is_success"])
+
+
+def test_nut_assembly_expert_recovers_from_an_arm_locked_straight():
+    env, expert = nut_assembly_episode()
     for _ in range(60):  # a policy pushed the arm out to the edge of its reach
         env.step(np.array([1, 0, 0.3, 0, 0, 0, -1], dtype=np.float32))
         if expert.outstretched(env):
@@ -118,20 +130,12 @@ def test_nut_assembly_expert_recovers_from_an_arm_locked_straight():
     assert expert.outstretched(env)
     expert.recover(env)
     assert expert.recovering
-    success = False
-    for _ in range(300):
-        _, _, terminated, _, info = env.step(expert.act(env))
-        success = bool(info["is_success"])
-        if terminated:
-            break
+    success = finishes(env, expert)
     assert success and not expert.outstretched(env) and expert.recoveries == 1
 
 
 def test_a_badly_held_nut_over_the_peg_is_set_down_clear_of_it():
-    env = RobosuiteEnv(task="NutAssemblySquare")
-    expert = make_expert("NutAssemblySquare")
-    env.reset(seed=0)
-    expert.reset(0)
+    env, expert = nut_assembly_episode()
     while expert.stage(env) < 2:  # carried over the peg
         env.step(expert.act(env))
     geometry = expert.config.geometry
@@ -141,20 +145,12 @@ def test_a_badly_held_nut_over_the_peg_is_set_down_clear_of_it():
     peg = env.sim_env.sim.data.body_xpos[env.sim_env.peg1_body_id]
     assert np.linalg.norm(env.raw_obs["SquareNut_pos"][:2] - peg[:2]) >= geometry.set_down_clearance - 0.01
     geometry.regrasp_twist = twist
-    success = False
-    for _ in range(300):
-        _, _, terminated, _, info = env.step(expert.act(env))
-        success = bool(info["is_success"])
-        if terminated:
-            break
+    success = finishes(env, expert)
     assert success and expert.regrasps == 1
 
 
 def test_a_nut_jammed_over_the_peg_is_lifted_first_and_only_a_second_jam_goes_home():
-    env = RobosuiteEnv(task="NutAssemblySquare")
-    expert = make_expert("NutAssemblySquare")
-    env.reset(seed=0)
-    expert.reset(0)
+    env, expert = nut_assembly_episode()
     start_pose = env.raw_obs["robot0_eef_pos"].copy()  # about the expert's home
     while expert.stage(env) < 2:  # carried over the peg: where a nut catches on the rim
         env.step(expert.act(env))
@@ -171,12 +167,7 @@ def test_a_nut_jammed_over_the_peg_is_lifted_first_and_only_a_second_jam_goes_ho
     while expert.recovering:
         env.step(expert.act(env))
     assert expert.lifts == 1 and np.linalg.norm(env.raw_obs["robot0_eef_pos"] - start_pose) < 0.05
-    success = False
-    for _ in range(300):
-        _, _, terminated, _, info = env.step(expert.act(env))
-        success = bool(info["is_success"])
-        if terminated:
-            break
+    success = finishes(env, expert)
     assert success and expert.recoveries == 2
 
 
