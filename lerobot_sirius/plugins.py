@@ -3,8 +3,8 @@
 LeRobot finds plugin types through draccus choice registries, filled when a config class is defined.
 ``register_all`` imports the modules that define ours:
 
-- the policy ``bc_rnn`` (``--policy.type=bc_rnn``; LeRobot then finds ``modeling_bc_rnn`` and
-  ``processor_bc_rnn`` next to its configuration by name);
+- the policies ``bc_rnn`` and ``iql`` (``--policy.type=bc_rnn``; LeRobot then finds ``modeling_bc_rnn``
+  and ``processor_bc_rnn`` next to its configuration by name);
 - the env ``robosuite`` (``--env.type=robosuite``) and its gym ids ``lerobot_sirius/<task>``;
 - the robot ``robosuite_sim`` (``--robot.type=robosuite_sim``);
 - the gated teleoperators ``spacemouse``, ``keyboard``, ``gamepad`` and ``simulated``

@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import draccus
+import numpy as np
 import torch
 from accelerate import Accelerator, PartialState
 from lerobot.configs.default import DatasetConfig, WandBConfig
@@ -67,16 +68,18 @@ from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 from lerobot_sirius.data.frames import EpisodeTable
-from lerobot_sirius.data.keys import LOSS_WEIGHT_KEY
+from lerobot_sirius.data.keys import LOSS_WEIGHT_KEY, REWARD_KEY
 from lerobot_sirius.data.labels import CLASS_LABELS
 from lerobot_sirius.data.memory import MemoryConfig, MemoryPlan, plan_memory
 from lerobot_sirius.data.memory_store import merge_rounds
+from lerobot_sirius.data.rewards import frame_rewards
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.data.sampler import SiriusSampler
 from lerobot_sirius.data.video import decoding_backend
 from lerobot_sirius.data.weighting import WeightingConfig
 from lerobot_sirius.data.windows import WindowDataset
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.policies.iql.configuration_iql import IQLConfig
 from lerobot_sirius.policies.weighted_loss import apply_loss_weights
 from lerobot_sirius.references import DatasetRef, local_repo_id
 
@@ -348,6 +351,8 @@ class Run:
     accelerator: Accelerator
     device: torch.device
     step: int
+    # Reward of every frame's transition (by absolute index), for policies that learn from rewards.
+    rewards: np.ndarray | None = None
 
 
 def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
@@ -429,6 +434,7 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
         accelerator=accelerator,
         device=device,
         step=step,
+        rewards=frame_rewards(labels, policy_cfg.reward) if isinstance(policy_cfg, IQLConfig) else None,
     )
     return run, kept_frames, len(plan.kept)
 
@@ -441,6 +447,8 @@ def next_batch(run: Run, batches: Iterator[dict], tracker: MetricsTracker) -> di
         setattr(tracker, name, share)
     batch = run.preprocessor(batch)
     batch[LOSS_WEIGHT_KEY] = run.sampler.timestep_weights(batch["index"]).to(run.device)
+    if run.rewards is not None:
+        batch[REWARD_KEY] = torch.from_numpy(run.rewards[batch["index"].cpu().numpy()]).to(run.device)
     tracker.dataloading_s = time.perf_counter() - start
     return batch
 

@@ -13,3 +13,5 @@ CLASS_FEATURE = "class"
 ROUND_FEATURE = "round"
 SUCCESS_FEATURE = "next.success"
 LOSS_WEIGHT_KEY = "loss_weight"
+# Batch key of each transition's reward from the labels, for offline-RL policies (``data/rewards.py``).
+REWARD_KEY = "sirius_reward"

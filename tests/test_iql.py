@@ -1,0 +1,105 @@
+"""The ``iql`` policy: rewards from the labels, what it learns on data whose rewards favour one action,
+and saving / loading through LeRobot's factory."""
+
+import numpy as np
+import pytest
+import torch
+from lerobot.configs.policies import PreTrainedConfig
+from lerobot.policies.factory import get_policy_class, make_pre_post_processors
+
+from lerobot_sirius.cli import main
+from lerobot_sirius.data.frames import FrameLabels
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.rewards import RewardConfig, frame_rewards
+from lerobot_sirius.data.weighting import WeightingConfig
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.policies.iql.configuration_iql import IQLConfig
+from lerobot_sirius.testing.datasets import Episode, write_dataset
+from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
+
+D, R, I, P = (int(c) for c in DataClass)
+STATE, ACTION = 3, 2
+FEATURES = {
+    "observation.state": {"dtype": "float32", "shape": (STATE,), "names": None},
+    "action": {"dtype": "float32", "shape": (ACTION,), "names": None},
+    "next.success": {"dtype": "bool", "shape": (1,), "names": None},
+}
+
+
+def test_rewards_follow_the_papers_table_frame_by_frame():
+    labels = FrameLabels(
+        index=np.arange(8), episode_index=np.zeros(8, dtype=int), frame_index=np.arange(8),
+        data_class=np.array([D, R, P, P, I, I, R, I]), round=np.ones(8, dtype=int),
+        success=np.array([0, 0, 0, 0, 0, 0, 0, 1], dtype=bool),
+    )  # fmt: skip
+    np.testing.assert_array_equal(frame_rewards(labels, RewardConfig()),
+                                  [0, 0, -0.25, -0.25, 0.25, 0.25, 0, 1.0])  # fmt: skip
+    custom = RewardConfig(success=5.0, intv=1.0, preintv=-1.0, other=0.5)
+    np.testing.assert_array_equal(frame_rewards(labels, custom), [0.5, 0.5, -1, -1, 1, 1, 0.5, 5])
+
+
+def rewarded_dataset(root):
+    """A constant state; INTV frames act +0.5, ROBOT and PREINTV frames act -0.5 (ROBOT is the
+    majority, so plain BC would copy -0.5; the rewards favour +0.5)."""
+    rng = np.random.default_rng(0)
+    episodes = []
+    for _ in range(6):
+        classes = [R] * 30 + [I] * 10
+        sign = np.where(np.array(classes) == I, 0.5, -0.5).astype(np.float32)
+        actions = sign[:, None] + rng.uniform(-0.1, 0.1, (40, ACTION)).astype(np.float32)
+        episodes.append(Episode(classes, round=1, states=np.zeros((40, STATE), np.float32), actions=actions))
+    return write_dataset(root, episodes, features=FEATURES, repo_id="local/rewarded")
+
+
+def test_v_q_and_the_actor_prefer_the_rewarded_action(tmp_path):
+    root = rewarded_dataset(tmp_path / "ds")
+    config = IQLConfig(device="cpu", push_to_hub=False, hidden_dims=[64, 64], optimizer_lr=1e-3, beta=3.0,
+                       reward=RewardConfig(intv=1.0, preintv=-1.0))  # fmt: skip
+    cfg = TrainConfig(dataset=TrainDatasetConfig(root=root), policy=config,
+                      weighting=WeightingConfig(scheme="uniform"), output_dir=tmp_path / "run", steps=400,
+                      batch_size=64, save_freq=400, log_freq=200)  # fmt: skip
+    pretrained = train(cfg)
+    loaded = PreTrainedConfig.from_pretrained(pretrained)
+    policy = get_policy_class(loaded.type).from_pretrained(pretrained, config=loaded).eval()
+    pre, post = make_pre_post_processors(loaded, pretrained_path=str(pretrained))
+    batch = pre({"observation.state": torch.zeros(500, STATE)})
+    with torch.no_grad():
+        state = policy.encode(batch)
+        rewarded, other = (torch.full((500, ACTION), sign) for sign in (1.0, -1.0))  # normalised +0.5 / -0.5
+        q_rewarded = policy.q_values(policy.q, state, rewarded).mean()
+        q_other = policy.q_values(policy.q, state, other).mean()
+        v = policy.v(state).mean()
+    # V is an upper expectile of Q over the data's actions (a quarter +0.5, three quarters -0.5)
+    assert q_rewarded > q_other and 0.25 * q_rewarded + 0.75 * q_other < v < q_rewarded
+    torch.manual_seed(0)
+    actions = post(policy.select_action(batch))
+    assert float((actions.mean(-1) > 0).float().mean()) > 0.8
+
+
+def test_iql_saves_loads_through_lerobots_factory_and_selects_actions(tmp_path):
+    root = rewarded_dataset(tmp_path / "ds")
+    out = tmp_path / "run"
+    args = ["train", f"--dataset.root={root}", "--policy.type=iql", "--policy.device=cpu",
+            "--policy.push_to_hub=false", "--policy.hidden_dims=[16,16]", "--policy.reward.intv=0.5",
+            "--weighting.scheme=uniform", "--steps=4", "--batch_size=8", "--save_freq=4",
+            f"--output_dir={out}"]
+    assert main(args) == 0
+    pretrained = out / "checkpoints" / "last" / "pretrained_model"
+    loaded = PreTrainedConfig.from_pretrained(pretrained)
+    assert loaded.type == "iql" and loaded.reward.intv == 0.5 and loaded.discount == 0.99
+    policy = get_policy_class("iql").from_pretrained(pretrained, config=loaded)
+    pre, post = make_pre_post_processors(loaded, pretrained_path=str(pretrained))
+    assert post(policy.select_action(pre({"observation.state": torch.zeros(STATE)}))).shape == (1, ACTION)
+
+
+def test_the_papers_defaults_and_sirius_weighting_is_refused(tmp_path):
+    paper = IQLConfig(preset="paper")
+    assert paper.hidden_dims == [1024, 1024]
+    assert (paper.expectile, paper.beta, paper.discount) == (0.75, 1.0, 0.99)
+    assert paper.optimizer_lr == 1e-4 and paper.lr_decay_factor == 0.1
+    root = rewarded_dataset(tmp_path / "ds")
+    policy = IQLConfig(device="cpu", hidden_dims=[8, 8])
+    cfg = TrainConfig(dataset=TrainDatasetConfig(root=root), policy=policy, output_dir=tmp_path / "run",
+                      steps=1)
+    with pytest.raises(SiriusDataError, match=r"--policy.type=iql.*--weighting.scheme=uniform"):
+        train(cfg)
