@@ -135,6 +135,28 @@ def test_rounds_start_from_a_lerobot_record_dataset_and_the_users_trained_policy
     assert deployed["deployed_policy"] == "policy_001" and (out / "policies" / "policy_002").is_dir()
 
 
+def test_iql_is_a_method_trained_on_another_runs_rounds(finished_run, tmp_path):
+    source, _ = finished_run
+    text = CONFIG.read_text()
+    policy = text[text.index("policy:"):text.index("warm_start:")]
+    config = tmp_path / "iql.yaml"
+    config.write_text(text.replace(policy, "policy:\n  type: iql\n  device: cpu\n  hidden_dims: [32, 32]\n"))
+    out = tmp_path / "iql"
+    flags = [f"--data.from={source}", "--method=iql", "--rounds=1", "--rerun=false"]
+    command = rounds_command(out, *flags, config=config)
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads((out / "results.json").read_text())["method"] == "iql"
+    for k in (1, 2):
+        pretrained = out / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / "pretrained_model"
+        assert json.loads((pretrained / "config.json").read_text())["type"] == "iql"
+        saved = json.loads((pretrained / "sirius_train_config.json").read_text())
+        assert saved["weighting"]["scheme"] == "uniform"
+    bad = rounds_command(tmp_path / "bad", "--method=iql")
+    mismatch = subprocess.run(bad, capture_output=True, text=True, timeout=120)
+    assert mismatch.returncode != 0 and "the iql method and the iql policy go together" in mismatch.stderr
+
+
 def test_data_from_trains_iwr_fine_tuned_on_another_runs_rounds(finished_run, tmp_path):
     source, _ = finished_run
     out = tmp_path / "iwr"

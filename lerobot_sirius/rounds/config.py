@@ -31,14 +31,21 @@ class Protocol(StrEnum):
 
 
 class Method(StrEnum):
-    """Learning method of the run: Sirius weights, IWR weights, or plain BC-RNN (uniform weights)."""
+    """Learning method of the run: Sirius weights, IWR weights, plain BC-RNN (uniform weights), or
+    IQL (offline RL on the label rewards, unweighted; with ``--policy.type=iql``)."""
 
     SIRIUS = "sirius"
     IWR = "iwr"
     BC = "bc"
+    IQL = "iql"
 
 
-METHOD_SCHEMES = {Method.SIRIUS: Scheme.SIRIUS, Method.IWR: Scheme.IWR, Method.BC: Scheme.UNIFORM}
+METHOD_SCHEMES = {
+    Method.SIRIUS: Scheme.SIRIUS,
+    Method.IWR: Scheme.IWR,
+    Method.BC: Scheme.UNIFORM,
+    Method.IQL: Scheme.UNIFORM,
+}
 
 
 @dataclass
@@ -196,6 +203,11 @@ class RoundsConfig:
         if self.rounds < 0:
             raise SiriusDataError(f"--rounds={self.rounds} must be >= 0")
         self.weighting.scheme = METHOD_SCHEMES[Method(self.method)].value
+        if (Method(self.method) is Method.IQL) != (self.policy.type == Method.IQL.value):
+            raise SiriusDataError(
+                f"--method={self.method} with --policy.type={self.policy.type}: the iql method and the "
+                "iql policy go together"
+            )
 
     def estimated_minutes(self) -> float:
         """Rough run time: demos, deployment and evaluation episodes, training steps, all at ``pace``."""
