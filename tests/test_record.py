@@ -222,6 +222,18 @@ def test_resume_appends_and_keeps_saved_episodes(tmp_path, demos):
     assert LeRobotDataset("local/resumed", root=root).num_episodes == 3
 
 
+def test_repair_restores_an_info_json_emptied_by_a_kill(tmp_path, demos):
+    source, summary = demos
+    root = tmp_path / "emptied"
+    shutil.copytree(source, root)
+    (root / "meta" / "info.json").write_text("")  # LeRobot was rewriting it in place when the kill came
+    fixed = repair(root)
+    assert any("restored meta/info.json" in line for line in fixed), fixed
+    ds = LeRobotDataset("local/emptied", root=root)
+    assert ds.num_episodes == 2 and len(ds) == summary["frames"]
+    assert repair(root) == []
+
+
 def test_repair_drops_a_half_saved_episode(tmp_path, demos):
     source, summary = demos
     root = tmp_path / "half_saved"

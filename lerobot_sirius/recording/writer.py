@@ -4,14 +4,19 @@ LeRobot keeps a dataset's parquet writers open across episodes (closing them wri
 buffers episode metadata until ``finalize()``; a process killed before that leaves files that cannot
 be read. ``RoundWriter`` therefore seals the dataset after every saved episode: it finalizes, then
 continues the next episode the way LeRobot resumes an existing dataset, into new data, metadata and
-video files. An episode counts as saved once its metadata file is complete. ``repair`` cleans up after
-a hard kill (run by ``--resume``): it drops files of an episode whose save did not finish, leftover
-temporary images and video encodes, and brings ``info.json`` back in line with the saved episodes.
+video files. An episode counts as saved once its metadata file is complete. LeRobot rewrites
+``info.json`` in place at every save, so a kill can leave it empty; each seal therefore also writes a
+copy, ``meta/info.sealed.json``, atomically. ``repair`` cleans up after a hard kill (run by
+``--resume``): it restores an unreadable ``info.json`` from that copy, drops files of an episode whose
+save did not finish, leftover temporary images and video encodes, and brings ``info.json`` back in line
+with the saved episodes.
 """
 
 from __future__ import annotations
 
+import json
 import logging
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -35,6 +40,9 @@ from lerobot_sirius.data.round_dataset import (
 )
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.recording.config import RecordDatasetConfig
+
+# An atomic copy of meta/info.json as of the last sealed episode.
+SEALED_INFO = "info.sealed.json"
 
 EPISODE_META_GLOB = "meta/episodes/*/*.parquet"
 
@@ -136,6 +144,10 @@ class RoundWriter:
         # LeRobot's resume path reads only the last episode's row (its file indices, its end index);
         # reloading all episode metadata with load_episodes after each episode costs O(episodes).
         dataset.meta.episodes = [last_episode_row(dataset.root)]
+        info = dataset.root / "meta" / "info.json"
+        partial = info.with_name(f".{SEALED_INFO}.partial")
+        shutil.copyfile(info, partial)
+        os.replace(partial, info.with_name(SEALED_INFO))
 
     def close(self) -> None:
         """Drop the episode in progress, close the files, and clean up after a save that failed.
@@ -205,11 +217,26 @@ def _referenced_files(episodes: pa.Table, info: dict) -> set[Path]:
     return files
 
 
+def restore_info(root: Path) -> bool:
+    """Put back the sealed copy of ``info.json`` when the file itself cannot be read; True if it did."""
+    info, sealed = root / "meta" / "info.json", root / "meta" / SEALED_INFO
+    try:
+        json.loads(info.read_text())
+        return False
+    except (OSError, ValueError):
+        if not sealed.is_file():
+            return False
+        shutil.copyfile(sealed, info)
+        return True
+
+
 def repair(root: str | Path) -> list[str]:
     """Bring a dataset left by a killed recording back to its saved episodes; returns what was fixed."""
     root = Path(root)
-    info = load_info(root)
     fixed: list[str] = []
+    if restore_info(root):
+        fixed.append(f"restored meta/info.json from meta/{SEALED_INFO} (a kill had cut its rewrite short)")
+    info = load_info(root)
     images = root / "images"
     if images.exists():
         shutil.rmtree(images)
