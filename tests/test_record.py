@@ -227,11 +227,11 @@ def test_repair_restores_an_info_json_emptied_by_a_kill(tmp_path, demos):
     root = tmp_path / "emptied"
     shutil.copytree(source, root)
     (root / "meta" / "info.json").write_text("")  # LeRobot was rewriting it in place when the kill came
-    fixed = repair(root)
-    assert any("restored meta/info.json" in line for line in fixed), fixed
+    assert repair(root) == []  # reading info.json put the sealed copy back; nothing else to fix
     ds = LeRobotDataset("local/emptied", root=root)
     assert ds.num_episodes == 2 and len(ds) == summary["frames"]
-    assert repair(root) == []
+    (root / "meta" / "info.json").write_text("")
+    assert run(root, env=lift_env(), resume=True, dataset_num_episodes=1)["episodes_saved"] == 1
 
 
 def test_repair_drops_a_half_saved_episode(tmp_path, demos):

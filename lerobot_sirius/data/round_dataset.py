@@ -9,6 +9,8 @@ label columns, so it never decodes frames or videos.
 from __future__ import annotations
 
 import json
+import logging
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +28,8 @@ LABEL_FEATURES: dict[str, dict] = {
     ROUND_FEATURE: {"dtype": "int64", "shape": (1,), "names": None},
 }
 DEFAULT_PREINTV_FRAMES = 15
+# An atomic copy of meta/info.json as of the last sealed episode (written by the recording writer).
+SEALED_INFO = "info.sealed.json"
 
 
 def sirius_features(features: dict[str, dict]) -> dict[str, dict]:
@@ -87,15 +91,27 @@ def save_episode(
 
 
 def load_info(root: str | Path) -> dict:
-    """``meta/info.json`` of a dataset root, with a clear error when ``root`` is not a dataset."""
+    """``meta/info.json`` of a dataset root, with a clear error when ``root`` is not a dataset.
+
+    LeRobot rewrites ``info.json`` in place at every saved episode, so a kill at that moment leaves it
+    empty; the recording writer keeps an atomic copy of it as of the last saved episode
+    (``SEALED_INFO``), which is put back here when the file itself cannot be read.
+    """
     path = Path(root) / "meta" / "info.json"
-    if not path.is_file():
+    sealed = path.with_name(SEALED_INFO)
+    if not path.is_file() and not sealed.is_file():
         raise SiriusDataError(f"{root}: not a LeRobot dataset (no meta/info.json)")
     try:
         return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
+    except (OSError, json.JSONDecodeError) as err:
+        if sealed.is_file():
+            logging.warning("%s: unreadable (a kill cut its rewrite short); restored from %s",
+                            path, sealed.name)
+            shutil.copyfile(sealed, path)
+            return json.loads(path.read_text())
+        reason = err.msg if isinstance(err, json.JSONDecodeError) else str(err)
         raise SiriusDataError(
-            f"{path}: damaged ({err.msg}); restore it from a copy, or delete {root} to record it again"
+            f"{path}: damaged ({reason}); restore it from a copy, or delete {root} to record it again"
         ) from err
 
 

@@ -7,14 +7,13 @@ continues the next episode the way LeRobot resumes an existing dataset, into new
 video files. An episode counts as saved once its metadata file is complete. LeRobot rewrites
 ``info.json`` in place at every save, so a kill can leave it empty; each seal therefore also writes a
 copy, ``meta/info.sealed.json``, atomically. ``repair`` cleans up after a hard kill (run by
-``--resume``): it restores an unreadable ``info.json`` from that copy, drops files of an episode whose
-save did not finish, leftover temporary images and video encodes, and brings ``info.json`` back in line
-with the saved episodes.
+``--resume``): ``info.json`` is read through ``load_info``, which restores it from that copy when it
+cannot be read; repair drops files of an episode whose save did not finish, leftover temporary images
+and video encodes, and brings ``info.json`` back in line with the saved episodes.
 """
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import shutil
@@ -32,6 +31,7 @@ from lerobot.utils.utils import SuppressProgressBars
 from lerobot_sirius.data.keys import SUCCESS_FEATURE
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import (
+    SEALED_INFO,
     create_round_dataset,
     label_frame,
     load_info,
@@ -40,9 +40,6 @@ from lerobot_sirius.data.round_dataset import (
 )
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.recording.config import RecordDatasetConfig
-
-# An atomic copy of meta/info.json as of the last sealed episode.
-SEALED_INFO = "info.sealed.json"
 
 EPISODE_META_GLOB = "meta/episodes/*/*.parquet"
 
@@ -217,26 +214,11 @@ def _referenced_files(episodes: pa.Table, info: dict) -> set[Path]:
     return files
 
 
-def restore_info(root: Path) -> bool:
-    """Put back the sealed copy of ``info.json`` when the file itself cannot be read; True if it did."""
-    info, sealed = root / "meta" / "info.json", root / "meta" / SEALED_INFO
-    try:
-        json.loads(info.read_text())
-        return False
-    except (OSError, ValueError):
-        if not sealed.is_file():
-            return False
-        shutil.copyfile(sealed, info)
-        return True
-
-
 def repair(root: str | Path) -> list[str]:
     """Bring a dataset left by a killed recording back to its saved episodes; returns what was fixed."""
     root = Path(root)
-    fixed: list[str] = []
-    if restore_info(root):
-        fixed.append(f"restored meta/info.json from meta/{SEALED_INFO} (a kill had cut its rewrite short)")
     info = load_info(root)
+    fixed: list[str] = []
     images = root / "images"
     if images.exists():
         shutil.rmtree(images)
