@@ -30,14 +30,21 @@ STOP_S = 10.0
 
 
 def start(out: Path) -> subprocess.Popen:
-    """The rounds command; its stdout goes to ``<out>.stdout`` (the banner says it has started)."""
+    """The rounds command; its stdout goes to ``<out>.stdout`` (the banner says it has started), its
+    stderr to ``<out>.stderr``. Files, not pipes: nobody reads a pipe while the watcher polls, and a
+    child whose logs fill the pipe's buffer blocks in the middle of a stage."""
     cmd = [sys.executable, "-m", "lerobot_sirius", "rounds", f"--config_path={CONFIG}", f"--output_dir={out}"]
     env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
     out.parent.mkdir(parents=True, exist_ok=True)
     stdout = open(out.with_suffix(".stdout"), "w")  # noqa: SIM115  (the child holds it)
+    stderr = open(out.with_suffix(".stderr"), "w")  # noqa: SIM115
     return subprocess.Popen(
-        [*cmd, *FLAGS], stdout=stdout, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+        [*cmd, *FLAGS], stdout=stdout, stderr=stderr, text=True, env=env, start_new_session=True,
     )  # fmt: skip
+
+
+def stderr_of(out: Path) -> str:
+    return out.with_suffix(".stderr").read_text()
 
 
 def started(out: Path) -> bool:
@@ -82,20 +89,20 @@ def interrupt_at(out: Path, moment: str, sig: signal.Signals) -> dict:
     elif reached:
         proc.send_signal(sig)  # the main process alone: it must stop its workers itself
     try:
-        _, err = proc.communicate(timeout=60)
+        proc.wait(timeout=60)
     except subprocess.TimeoutExpired:
         proc.kill()
-        _, err = proc.communicate()
+        proc.wait()
     stopped_s = time.monotonic() - sent
     time.sleep(0.2)
-    return {"reached": reached, "code": proc.returncode, "stopped_s": stopped_s, "stderr": err,
+    return {"reached": reached, "code": proc.returncode, "stopped_s": stopped_s, "stderr": stderr_of(out),
             "tree_gone": group_gone(proc.pid)}  # fmt: skip
 
 
 def finish(out: Path) -> subprocess.CompletedProcess:
     proc = start(out)
-    _, err = proc.communicate(timeout=600)
-    return subprocess.CompletedProcess(proc.args, proc.returncode, "", err)
+    proc.wait(timeout=600)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, "", stderr_of(out))
 
 
 def check_configured_counts(out: Path) -> None:
@@ -173,7 +180,8 @@ def test_a_second_run_on_the_same_folder_is_refused_and_a_stale_lock_taken_over(
     out = tmp_path / "run"
     with run_lock(out):
         second = start(out)
-        _, err = second.communicate(timeout=120)
+        second.wait(timeout=120)
+        err = stderr_of(out)
     assert second.returncode == 1
     assert err.strip().splitlines()[-1].endswith(
         f"another run (pid {os.getpid()}) is using it; wait for it or choose another folder"
