@@ -7,7 +7,8 @@ LeRobot finds plugin types through draccus choice registries, filled when a conf
   and ``processor_bc_rnn`` next to its configuration by name);
 - the env ``robosuite`` (``--env.type=robosuite``) and its gym ids ``lerobot_sirius/<task>``;
 - the robot ``robosuite_sim`` (``--robot.type=robosuite_sim``);
-- the gated teleoperators ``spacemouse``, ``keyboard``, ``gamepad`` and ``simulated``
+- the gated teleoperators ``spacemouse``, ``keyboard``, ``gamepad`` and ``simulated``, and the leader
+  arms ``so100_leader``, ``so101_leader``, ``koch_leader``, ``omx_leader`` and ``openarm_leader``
   (``--teleop.type=...`` of ``lerobot-sirius record`` and ``rounds``).
 
 None of these modules imports robosuite, pynput or hidapi: the devices and the simulator are
@@ -29,6 +30,7 @@ REGISTERING_MODULES: tuple[str, ...] = (
     "lerobot_sirius.teleop.keyboard",
     "lerobot_sirius.teleop.gamepad",
     "lerobot_sirius.teleop.simulated",
+    "lerobot_sirius.teleop.leader",
 )
 # LeRobot's own follower arms, so that ``record --robot.type=so100_follower`` parses.
 LEROBOT_ROBOT_MODULES: tuple[str, ...] = (

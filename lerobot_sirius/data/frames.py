@@ -6,7 +6,7 @@ and workload metrics over millions of frames cost milliseconds.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -15,7 +15,11 @@ from lerobot_sirius.data.labels import DataClass, relabel_episodes
 
 @dataclass(frozen=True)
 class FrameLabels:
-    """Per-frame columns, sorted by ``index`` (absolute frame index in the dataset)."""
+    """Per-frame columns, sorted by ``index`` (absolute frame index in the dataset).
+
+    ``handover`` marks the frames of a leader-arm handover ramp (None where the dataset has no such
+    column): commands that neither the policy nor the person chose, which training gives weight 0.
+    """
 
     index: np.ndarray
     episode_index: np.ndarray
@@ -23,20 +27,14 @@ class FrameLabels:
     data_class: np.ndarray
     round: np.ndarray
     success: np.ndarray | None = None
+    handover: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.index.size)
 
     def with_preintv(self, window: int) -> FrameLabels:
         """A copy with PREINTV re-derived from the ROBOT/INTV labels with another window length."""
-        return FrameLabels(
-            index=self.index,
-            episode_index=self.episode_index,
-            frame_index=self.frame_index,
-            data_class=relabel_episodes(self.data_class, self.episode_index, window),
-            round=self.round,
-            success=self.success,
-        )
+        return replace(self, data_class=relabel_episodes(self.data_class, self.episode_index, window))
 
     def select(self, mask: np.ndarray) -> FrameLabels:
         """Rows where ``mask`` is true."""
@@ -47,7 +45,12 @@ class FrameLabels:
             data_class=self.data_class[mask],
             round=self.round[mask],
             success=None if self.success is None else self.success[mask],
+            handover=None if self.handover is None else self.handover[mask],
         )
+
+    def trainable(self) -> np.ndarray:
+        """Frames training may learn from: all but handover-ramp frames."""
+        return np.ones(len(self), dtype=bool) if self.handover is None else ~self.handover
 
     def in_episodes(self, episodes: np.ndarray | list[int]) -> FrameLabels:
         """Only the frames of the given episode indices."""

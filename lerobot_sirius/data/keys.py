@@ -12,6 +12,8 @@ from __future__ import annotations
 CLASS_FEATURE = "class"
 ROUND_FEATURE = "round"
 SUCCESS_FEATURE = "next.success"
+# Leader-arm handover ramp frames (docs/hardware.md, "Handover"); only datasets recorded with a leader arm.
+HANDOVER_FEATURE = "handover"
 LOSS_WEIGHT_KEY = "loss_weight"
 # Batch key of each transition's reward from the labels, for offline-RL policies (``data/rewards.py``).
 REWARD_KEY = "sirius_reward"

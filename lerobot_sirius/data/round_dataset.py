@@ -19,7 +19,7 @@ import pyarrow.parquet as pq
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
-from lerobot_sirius.data.keys import CLASS_FEATURE, ROUND_FEATURE, SUCCESS_FEATURE
+from lerobot_sirius.data.keys import CLASS_FEATURE, HANDOVER_FEATURE, ROUND_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import DataClass, relabel_preintv, validate_codes
 from lerobot_sirius.errors import SiriusDataError
 
@@ -197,7 +197,7 @@ def read_labels(root: str | Path) -> FrameLabels:
     info = load_info(root)
     check_label_features(info, root)
     wanted = ["index", "episode_index", "frame_index", CLASS_FEATURE]
-    optional = [c for c in (ROUND_FEATURE, SUCCESS_FEATURE) if c in info["features"]]
+    optional = [c for c in (ROUND_FEATURE, SUCCESS_FEATURE, HANDOVER_FEATURE) if c in info["features"]]
     cols = read_columns(root, wanted + optional)
     cols = {name: np.asarray(values).reshape(len(values), -1)[:, 0] for name, values in cols.items()}
     n = cols["index"].size
@@ -208,6 +208,7 @@ def read_labels(root: str | Path) -> FrameLabels:
         data_class=validate_codes(cols[CLASS_FEATURE], str(root)),
         round=cols[ROUND_FEATURE].astype(np.int64) if ROUND_FEATURE in cols else np.zeros(n, dtype=np.int64),
         success=cols[SUCCESS_FEATURE].astype(bool) if SUCCESS_FEATURE in cols else None,
+        handover=cols[HANDOVER_FEATURE].astype(bool) if HANDOVER_FEATURE in cols else None,
     )
 
 

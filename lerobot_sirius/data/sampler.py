@@ -16,6 +16,9 @@ frame's class; the window's weight mass is ``W(s) = sum_t w(c_t)``.
   zero-weight frame (PREINTV under ``sirius``) is still drawn when it reaches into an intervention,
   so intervention onsets are not under-sampled (drawing by the class of the first frame would be).
 
+Frames of a leader-arm handover ramp (the ``handover`` column, docs/hardware.md) carry weight 0 in
+both modes, like padding, and are left out of the class shares ``P(c)``: their actions are the ramp's.
+
 Draws are inverse-CDF lookups in a table built once (O(N)), vectorised over a whole epoch. The draw
 stream is a pure function of ``seed`` and the draw number, so a resumed run continues exactly where
 the saved one stopped (``set_start``). Under several training processes (``accelerate``, ``torchrun``)
@@ -78,18 +81,25 @@ class SiriusSampler(Sampler[int]):
         if not keep.any():
             raise SiriusDataError("the sampler has no frames: no kept episode is in the dataset")
         kept = labels.select(keep)
-        self.weights: ClassWeights = compute_weights(kept.data_class, weighting)
-        self._build_frame_tables(kept)
+        trainable = kept.trainable()
+        if not trainable.any():
+            raise SiriusDataError("nothing to learn from: every kept frame is a handover ramp")
+        self.weights: ClassWeights = compute_weights(kept.data_class[trainable], weighting)
+        self._build_frame_tables(kept, np.where(trainable, kept.data_class, NUM_CLASSES))
         self._build_draw_table(kept, self._positions(kept.index, dataset_index))
         self.num_samples = int(num_samples if num_samples is not None else len(kept))
         self._epoch = 0
         self._offset = 0
 
-    def _build_frame_tables(self, kept: FrameLabels) -> None:
-        """Class and episode end of every absolute frame index; each kept window's weight mass."""
+    def _build_frame_tables(self, kept: FrameLabels, weighed_class: np.ndarray) -> None:
+        """Class and episode end of every absolute frame index; each kept window's weight mass.
+
+        ``weighed_class`` is each kept frame's class, or ``NUM_CLASSES`` (weight 0, like padding) for a
+        frame training must not learn from (a handover ramp).
+        """
         size = int(kept.index.max()) + 1
         self._class_of = np.full(size, NUM_CLASSES, dtype=np.int64)
-        self._class_of[kept.index] = kept.data_class
+        self._class_of[kept.index] = weighed_class
         ep = kept.episode_index
         starts = np.r_[0, np.flatnonzero(np.diff(ep)) + 1]
         ends = np.r_[starts[1:], ep.size]
@@ -99,7 +109,7 @@ class SiriusSampler(Sampler[int]):
         self._episode_end[kept.index] = np.repeat(kept.index[ends - 1] + 1, ends - starts)
         self._class_weight = np.r_[self.weights.weight, 0.0]
         # W(s) from running sums of frame weights within each episode (rows are episode-contiguous).
-        frame_weight = self._class_weight[kept.data_class]
+        frame_weight = self._class_weight[weighed_class]
         running = np.r_[0.0, np.cumsum(frame_weight)]
         first = np.arange(len(kept)) + self.window_start
         lo = np.maximum(first, np.repeat(starts, ends - starts))

@@ -30,11 +30,12 @@ from lerobot.utils.constants import ACTION, OBS_STR
 from lerobot.utils.control_utils import init_keyboard_listener
 from tqdm import tqdm
 
-from lerobot_sirius.data.keys import SUCCESS_FEATURE
+from lerobot_sirius.data.keys import HANDOVER_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.hardware import device_errors
 from lerobot_sirius.policy_loading import LoadedPolicy
 from lerobot_sirius.recording.config import RecordConfig
 from lerobot_sirius.recording.interrupts import InterruptGuard
@@ -51,6 +52,7 @@ OUTCOME_FEATURES: dict[str, dict] = {
     "next.done": {"dtype": "bool", "shape": (1,), "names": None},
     SUCCESS_FEATURE: {"dtype": "bool", "shape": (1,), "names": None},
 }
+HANDOVER_FEATURES: dict[str, dict] = {HANDOVER_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
 SIMULATED_TELEOP = "simulated"
 # Episode end reasons that keep the episode; "rerecord" and "interrupt" discard it.
 SAVED_REASONS = ("success", "failure", "horizon", "operator_end", "stop")
@@ -70,11 +72,18 @@ def make_robot(cfg: RecordConfig) -> Robot:
         if cfg.env.fps != cfg.dataset.fps:
             raise SiriusDataError(f"--env.fps={cfg.env.fps} and --dataset.fps={cfg.dataset.fps} must agree")
         return RobosuiteRobot.from_gym(cfg.env)
-    return make_robot_from_config(cfg.robot)
+    with device_errors("--robot", cfg.robot):
+        return make_robot_from_config(cfg.robot)
 
 
-def robot_features(robot: Robot, use_video: bool) -> dict[str, dict]:
-    """Dataset features of what the robot observes and does, plus reward, done and success."""
+def records_handover(cfg: RecordConfig) -> bool:
+    """Whether the operator's frames carry the ``handover`` flag (leader arms)."""
+    return bool(getattr(type(cfg.teleop), "records_handover", False))
+
+
+def robot_features(robot: Robot, use_video: bool, handover: bool = False) -> dict[str, dict]:
+    """Dataset features of what the robot observes and does, plus reward, done and success (and the
+    ``handover`` flag with a leader arm)."""
     if isinstance(robot, EpisodicRobot):
         features = {k: dict(ft) for k, ft in robot.dataset_features.items()}
     else:
@@ -85,7 +94,7 @@ def robot_features(robot: Robot, use_video: bool) -> dict[str, dict]:
     for ft in features.values():
         if ft["dtype"] == "video" and not use_video:
             ft["dtype"] = "image"
-    return {**features, **OUTCOME_FEATURES}
+    return {**features, **OUTCOME_FEATURES, **(HANDOVER_FEATURES if handover else {})}
 
 
 def check_teleop_actions(teleop: GatedTeleoperator, action_names: list[str]) -> None:
@@ -97,14 +106,16 @@ def check_teleop_actions(teleop: GatedTeleoperator, action_names: list[str]) -> 
         )
 
 
-def make_teleop(cfg: RecordConfig, robot: Robot) -> GatedTeleoperator:
+def make_teleop(cfg: RecordConfig, robot: Robot, features: dict[str, dict]) -> GatedTeleoperator:
     """Build and connect the operator; a simulated one is pointed at the robot's task and environment."""
     teleop_cfg = cfg.teleop
     task = getattr(robot.config, "task", None)
     if task is not None and getattr(teleop_cfg, "task", task) != task:
         logging.info("--teleop.task set to the robot's task %s", task)
         teleop_cfg.task = task
-    teleop = make_gated_teleoperator(teleop_cfg)
+    with device_errors("--teleop", teleop_cfg):
+        teleop = make_gated_teleoperator(teleop_cfg)
+    teleop.observe_features(features)
     if hasattr(teleop, "attach"):
         if not isinstance(robot, EpisodicRobot):
             raise SiriusDataError(
@@ -112,7 +123,8 @@ def make_teleop(cfg: RecordConfig, robot: Robot) -> GatedTeleoperator:
                 "--robot.type=robosuite_sim)"
             )
         teleop.attach(robot.env)
-    teleop.connect()
+    with device_errors("--teleop", teleop_cfg):
+        teleop.connect()
     return teleop
 
 
@@ -130,6 +142,23 @@ def choose_action(
             raise SiriusDataError(f"--teleop.type={teleop.name}: took control without giving an action")
         return np.asarray(command.action, dtype=np.float32), DataClass.INTV
     return proposal, DataClass.ROBOT
+
+
+def sent_action(sent: Any, names: list[str], chosen: np.ndarray) -> np.ndarray:
+    """The action the robot reports it sent (LeRobot's arms clip goals to ``max_relative_target``), so
+    that the dataset holds the command that was executed; ``chosen`` where the robot reports none."""
+    if isinstance(sent, dict) and all(n in sent for n in names):
+        return np.array([sent[n] for n in names], dtype=np.float32)
+    return chosen
+
+
+def torque_off(robot: Robot) -> None:
+    """Emergency stop: disable the motors' torque where the robot has a motor bus, then disconnect."""
+    bus = getattr(robot, "bus", None)
+    if bus is not None and robot.is_connected:
+        bus.disable_torque()
+    if robot.is_connected:
+        robot.disconnect()
 
 
 @dataclass
@@ -207,6 +236,8 @@ def end_reason(s: Session, events: set[EpisodeEvent], keys: set[str], streak: in
     """Why the episode ends after this step (None: it goes on); interrupts and the operator come first."""
     if s.interrupts.requested:
         return "interrupt"
+    if EpisodeEvent.ESTOP in events:
+        return "estop"
     if EpisodeEvent.STOP in events or "stop_recording" in keys:
         return "stop"
     if EpisodeEvent.RERECORD in events or "rerecord_episode" in keys:
@@ -250,7 +281,8 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
                     proposal = s.policy.propose(obs_frame, s.task, s.robot.robot_type)
         action, data_class = choose_action(command, proposal, s.teleop, s.action_names)
         with s.rate.phase("robot"):
-            s.robot.send_action(dict(zip(s.action_names, action.tolist(), strict=True)))
+            sent = s.robot.send_action(dict(zip(s.action_names, action.tolist(), strict=True)))
+        action = sent_action(sent, s.action_names, action)
         reward, success = (s.robot.last_reward, s.robot.last_success) if s.episodic else (0.0, False)
         streak = streak + 1 if success else 0
         any_success |= success
@@ -266,6 +298,8 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
                 SUCCESS_FEATURE: np.array([success]),
                 "task": s.task,
             }
+            if HANDOVER_FEATURE in s.features:
+                frame[HANDOVER_FEATURE] = np.array([command.handover])
             s.writer.add(frame, data_class)
             s.view.log_step(s.step, episode, obs_frame, action, data_class, intv)
         s.step += 1
@@ -385,6 +419,13 @@ def record_episodes(s: Session) -> dict:
             discarded += 1
             stopped_by = s.interrupts.signal_name or "interrupt"
             break
+        if outcome.reason == "estop":
+            s.writer.discard()
+            torque_off(s.robot)
+            print("emergency stop: torque off; the episode in progress was dropped, saved episodes are kept")
+            discarded += 1
+            stopped_by = "estop"
+            break
         keep = outcome.reason in SAVED_REASONS and (outcome.success or cfg.dataset.keep_failed)
         s.log_outcome(outcome, saved=keep)
         s.attempts += 1
@@ -431,7 +472,7 @@ def record(cfg: RecordConfig) -> dict:
     """Record one session as configured; returns the summary (see ``summarize``)."""
     policy = LoadedPolicy(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
     robot = make_robot(cfg)
-    features = robot_features(robot, cfg.dataset.video)
+    features = robot_features(robot, cfg.dataset.video, handover=records_handover(cfg))
     if policy is not None:
         policy.check_features(features)
     RoundWriter.check_target(cfg.dataset, features, cfg.resume)
@@ -440,8 +481,9 @@ def record(cfg: RecordConfig) -> dict:
     writer = None
     view = LiveView(cfg.display_data, cfg.display.save)
     try:
-        robot.connect()
-        teleop = make_teleop(cfg, robot)
+        with device_errors("--robot", robot.config):
+            robot.connect()
+        teleop = make_teleop(cfg, robot, features)
         check_teleop_actions(teleop, list(features[ACTION]["names"]))
         writer = RoundWriter.open(cfg.dataset, features, robot.name, cfg.resume)
         realtime = cfg.realtime if cfg.realtime is not None else cfg.teleop.type != SIMULATED_TELEOP

@@ -24,7 +24,10 @@ class GatedTeleopConfig(TeleoperatorConfig):
 
 
 def make_gated_teleoperator(config: GatedTeleopConfig) -> GatedTeleoperator:
-    """The teleoperator for ``config``: class ``<Name>`` next to ``<Name>Config`` in the same module."""
+    """The teleoperator for ``config``: its ``device_class()`` where it has one, else class ``<Name>``
+    next to ``<Name>Config`` in the same module."""
     config_cls = type(config)
+    if hasattr(config_cls, "device_class"):
+        return config_cls.device_class()(config)
     module = importlib.import_module(config_cls.__module__)
     return getattr(module, config_cls.__name__.removesuffix("Config"))(config)

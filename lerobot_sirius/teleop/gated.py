@@ -26,14 +26,20 @@ class EpisodeEvent(StrEnum):
     FAILURE = "failure"
     RERECORD = "rerecord"
     STOP = "stop"
+    # Emergency stop: torque off, the episode in progress dropped, the session ended.
+    ESTOP = "estop"
 
 
 @dataclass
 class OperatorCommand:
-    """One step's answer: whether the operator is in control, and their action (a flat float32 array)."""
+    """One step's answer: whether the operator is in control, and their action (a flat float32 array).
+
+    ``handover`` marks a frame of a leader arm's handover ramp (:mod:`lerobot_sirius.teleop.handover`).
+    """
 
     active: bool
     action: np.ndarray | None = None
+    handover: bool = False
 
 
 class GatedTeleoperator(Teleoperator, abc.ABC):
@@ -71,6 +77,9 @@ class GatedTeleoperator(Teleoperator, abc.ABC):
     @abc.abstractmethod
     def gate(self, observation: dict, robot_action: np.ndarray | None) -> OperatorCommand:
         """Decide this step's control. ``robot_action`` is None when no policy runs (demonstrations)."""
+
+    def observe_features(self, features: dict[str, dict]) -> None:
+        """Shown the dataset features before the first episode (default: not needed)."""
 
     def episode_events(self) -> set[EpisodeEvent]:
         """Events raised since the last call (default: none)."""

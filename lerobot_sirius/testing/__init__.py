@@ -4,6 +4,15 @@ LeRobot's device factory looks for a device class next to its config's module, s
 exported here.
 """
 
-from lerobot_sirius.testing.fakes import FakeFollower, FakeFollowerConfig, ScriptedOperator
+from lerobot_sirius.testing.fakes import (
+    FakeFollower,
+    FakeFollowerConfig,
+    FakeJointFollower,
+    FakeKeys,
+    FakeLeader,
+    ScriptedOperator,
+)
 
-__all__ = ["FakeFollower", "FakeFollowerConfig", "ScriptedOperator"]
+__all__ = [
+    "FakeFollower", "FakeFollowerConfig", "FakeJointFollower", "FakeKeys", "FakeLeader", "ScriptedOperator",
+]  # fmt: skip

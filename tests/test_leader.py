@@ -1,0 +1,209 @@
+"""Leader-arm takeover on a joint-space arm, with LeRobot-interface fakes instead of hardware.
+
+The follower (``fake_joint_follower``) reaches each commanded joint position within the frame, so its
+recorded observation at frame t+1 is the command of frame t; the leader (``fake_leader``) is moved by a
+script; the person's keys or pedal (``fake_keys``) are pressed at scripted frames. Everything runs
+through ``record``, as on a real arm.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_sirius.cli import main
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.sampler import SiriusSampler
+from lerobot_sirius.data.weighting import WeightingConfig
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
+from lerobot_sirius.recording import RecordConfig, record
+from lerobot_sirius.recording.config import RecordDatasetConfig
+from lerobot_sirius.references import PolicyRef
+from lerobot_sirius.testing.fakes import (
+    SO101_JOINTS,
+    FakeJointFollower,
+    FakeJointFollowerConfig,
+    FakeKeysConfig,
+    GatedFakeLeaderConfig,
+)
+from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
+
+FPS, SECONDS = 20, 1.5  # 30 frames per episode
+FRAMES = round(FPS * SECONDS)
+RAMP = 4.0
+FAR = [40.0, -20.0, 30.0, 10.0, -10.0, 20.0]  # the leader's pose, far from the follower's zeros
+
+
+def leader(script=None, presses=None, **takeover) -> GatedFakeLeaderConfig:
+    return GatedFakeLeaderConfig(
+        script=script if script is not None else [(0, FAR)],
+        switch=FakeKeysConfig(presses=presses or {}),
+        ramp_step=RAMP,
+        **takeover,
+    )
+
+
+def run(root: Path, teleop, policy: Path | None = None, episodes: int = 1, **robot) -> dict:
+    cfg = RecordConfig(
+        robot=FakeJointFollowerConfig(**robot),
+        teleop=teleop,
+        policy=PolicyRef(path=policy),
+        dataset=RecordDatasetConfig(
+            root=root, single_task="move the arm", video=False, fps=FPS, episode_time_s=SECONDS,
+            reset_time_s=0.0, num_episodes=episodes, preintv_frames=3,
+        ),
+        realtime=False,
+    )
+    return record(cfg)
+
+
+def columns(root: Path) -> dict[str, np.ndarray]:
+    ds = LeRobotDataset("local/check", root=root).hf_dataset.with_format("numpy")
+    return {k: np.asarray(ds[k]) for k in ("observation.state", "action", "handover", "class")}
+
+
+@pytest.fixture(scope="module")
+def demos(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("leader") / "demos"
+    run(root, leader(), episodes=2)
+    return root
+
+
+@pytest.fixture(scope="module")
+def policy(demos, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("leader_policy") / "pi"
+    return train(TrainConfig(
+        dataset=TrainDatasetConfig(root=demos),
+        policy=BCRNNConfig(device="cpu", push_to_hub=False, rnn_hidden_dim=8, rnn_num_layers=1),
+        output_dir=out, steps=2, batch_size=4, save_freq=2,
+    ))  # fmt: skip
+
+
+def ramp_frames(distance: float) -> int:
+    """Frames the ramp needs to close ``distance`` at RAMP per frame (the last step lands on the pose)."""
+    return int(np.ceil(distance / RAMP)) - 1
+
+
+def test_a_demonstration_starts_with_a_bounded_ramp_to_the_leader(demos):
+    cols = columns(demos)
+    state, action, handover = cols["observation.state"], cols["action"], cols["handover"].reshape(-1)
+    assert state.shape == (2 * FRAMES, len(SO101_JOINTS))
+    first = slice(0, FRAMES)
+    steps = np.abs(np.diff(state[first], axis=0))
+    assert steps.max() <= RAMP + 1e-5  # the follower never jumps
+    n = ramp_frames(max(abs(x) for x in FAR))
+    assert handover[first].tolist() == [True] * n + [False] * (FRAMES - n)
+    np.testing.assert_allclose(action[n:FRAMES], np.tile(FAR, (FRAMES - n, 1)), atol=1e-5)
+    # the recorded action is the command the follower received: it holds it at the next frame
+    np.testing.assert_allclose(state[1:FRAMES], action[: FRAMES - 1], atol=1e-5)
+    assert set(cols["class"].reshape(-1).tolist()) == {DataClass.DEMO}
+
+
+def test_ramp_frames_get_no_training_weight(demos):
+    labels = read_labels(demos)
+    assert labels.handover is not None and labels.handover.any()
+    sampler = SiriusSampler(labels, WeightingConfig(scheme="uniform"), seq_length=1)
+    weights = sampler.timestep_weights(__import__("torch").as_tensor(labels.index)).numpy().reshape(-1)
+    assert (weights[labels.handover] == 0).all() and (weights[~labels.handover] > 0).all()
+    assert sampler.draw_probabilities()[labels.handover].sum() == 0
+    assert sampler.weights.counts.sum() == (~labels.handover).sum()
+
+
+def test_key_takeover_and_hand_back_label_exactly_the_persons_frames(tmp_path, policy):
+    take, back = 6, 18
+    root = tmp_path / "round1"
+    run(root, leader(presses={take: "t", back: "t"}), policy=policy)
+    cols = columns(root)
+    classes, handover = cols["class"].reshape(-1), cols["handover"].reshape(-1)
+    person = np.flatnonzero(classes == DataClass.INTV)
+    assert person.tolist() == list(range(take, back))
+    assert not handover[classes != DataClass.INTV].any()
+    assert handover[take]  # the follower is far from the leader at the takeover
+    assert (classes[take - 3 : take] == DataClass.PREINTV).all()
+    state, action = cols["observation.state"], cols["action"]
+    ramp = np.flatnonzero(handover)
+    assert np.abs(action[ramp] - state[ramp]).max() <= RAMP + 1e-5
+    np.testing.assert_allclose(state[1:], action[:-1], atol=1e-5)  # recorded action == command sent
+
+
+def test_moving_the_leader_takes_over_and_the_key_hands_back(tmp_path, policy):
+    # the leader rests at 0 until frame 8, then the person moves it: 1 degree per frame on joint 0
+    script = [(0, [0.0] * 6), (8, [0.0] * 6), (28, [20.0, 0, 0, 0, 0, 0])]
+    root = tmp_path / "moved"
+    run(root, leader(script=script, presses={24: "t"}, motion_threshold=5.0), policy=policy)
+    classes = columns(root)["class"].reshape(-1)
+    # moved by more than 5 at frame 14 (6 degrees), handed back with the key at frame 24
+    assert np.flatnonzero(classes == DataClass.INTV).tolist() == list(range(14, 24))
+
+
+def test_emergency_stop_cuts_torque_drops_the_episode_and_keeps_saved_ones(tmp_path, policy):
+    root = tmp_path / "estop"
+    summary = run(root, leader(presses={FRAMES + 5: "x"}), policy=policy, episodes=3)
+    assert summary["stopped_by"] == "estop" and summary["episodes_saved"] == 1
+    assert len(read_labels(root).index) == FRAMES
+    robot = FakeJointFollower.instances[-1]
+    assert not robot.bus.torque_enabled and not robot.is_connected
+
+
+def test_a_failure_mid_episode_disconnects_and_keeps_saved_episodes(tmp_path, policy):
+    root = tmp_path / "crash"
+    with pytest.raises(RuntimeError, match="servo overload"):
+        run(root, leader(), policy=policy, episodes=3, fail_at_frame=FRAMES + 10)
+    assert not FakeJointFollower.instances[-1].is_connected
+    assert len(read_labels(root).index) == FRAMES
+    assert len(LeRobotDataset("local/check", root=root)) == FRAMES
+
+
+def one_line_error(capsys, argv: list[str]) -> str:
+    """The command fails with exactly one ``error:`` line, its last, and no traceback (LeRobot's own
+    INFO logs may come before it)."""
+    assert main(argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "Traceback" not in "\n".join(err)
+    errors = [line for line in err if "error:" in line]
+    assert len(errors) == 1 and errors[0] == err[-1], err
+    return errors[0]
+
+
+def record_args(tmp_path: Path, *device: str) -> list[str]:
+    return ["record", *device, f"--dataset.root={tmp_path / 'ds'}", "--dataset.single_task=pick",
+            "--dataset.num_episodes=1"]  # fmt: skip
+
+
+def test_no_serial_port_is_one_line_naming_the_port(tmp_path, capsys):
+    line = one_line_error(capsys, record_args(
+        tmp_path, "--robot.type=so101_follower", "--robot.port=/dev/ttyNOPE0", "--robot.id=f",
+        "--teleop.type=so101_leader", "--teleop.port=/dev/ttyNOPE1", "--teleop.id=l",
+    ))  # fmt: skip
+    assert "--robot.port=/dev/ttyNOPE0" in line and "lerobot-find-port" in line
+    line = one_line_error(capsys, record_args(
+        tmp_path, "--robot.type=fake_joint_follower", "--teleop.type=so101_leader",
+        "--teleop.port=/dev/ttyNOPE1", "--teleop.id=l",
+    ))  # fmt: skip
+    assert "--teleop.port=/dev/ttyNOPE1" in line and "Could not connect" in line
+
+
+def test_a_missing_motor_sdk_is_one_line_with_the_extra_to_install(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "scservo_sdk", None)
+    line = one_line_error(capsys, record_args(
+        tmp_path, "--robot.type=so101_follower", "--robot.port=/dev/ttyACM0", "--teleop.type=so101_leader",
+        "--teleop.port=/dev/ttyACM1",
+    ))  # fmt: skip
+    assert "'scservo_sdk'" in line and "pip install 'lerobot-sirius[so101]'" in line
+
+
+def test_keys_without_a_display_need_the_motion_rule(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    line = one_line_error(capsys, record_args(
+        tmp_path, "--robot.type=fake_joint_follower", "--teleop.type=fake_leader",
+    ))  # fmt: skip
+    assert "--teleop.switch.type=keyboard" in line and "--teleop.motion_threshold" in line
+
+
+def test_a_follower_without_the_leaders_joints_is_refused(tmp_path):
+    with pytest.raises(SiriusDataError, match=r"observation.state lacks \['gripper.pos'\]"):
+        run(tmp_path / "x", leader(), joints=list(SO101_JOINTS[:-1]))
