@@ -62,6 +62,6 @@ def register_all() -> None:
 
 
 def register_lerobot_robots() -> None:
-    """Import LeRobot's follower-arm modules so their ``--robot.type`` choices parse (record only)."""
+    """Import LeRobot's follower-arm modules so their ``--robot.type`` choices parse (record, rounds)."""
     for module in LEROBOT_ROBOT_MODULES:
         importlib.import_module(module)

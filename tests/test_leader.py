@@ -6,6 +6,7 @@ script; the person's keys or pedal (``fake_keys``) are pressed at scripted frame
 through ``record``, as on a real arm.
 """
 
+import json
 import sys
 from pathlib import Path
 
@@ -207,3 +208,72 @@ def test_keys_without_a_display_need_the_motion_rule(tmp_path, capsys, monkeypat
 def test_a_follower_without_the_leaders_joints_is_refused(tmp_path):
     with pytest.raises(SiriusDataError, match=r"observation.state lacks \['gripper.pos'\]"):
         run(tmp_path / "x", leader(), joints=list(SO101_JOINTS[:-1]))
+
+
+ROBOT_RUN = """
+output_dir: {out}
+rounds: 1
+robot:
+  type: fake_joint_follower
+dataset:
+  single_task: move the arm
+  fps: 20
+  episode_time_s: 1.0
+  reset_time_s: 0.0
+  video: false
+teleop:
+  type: fake_leader
+  script: [[0, [40.0, -20.0, 30.0, 10.0, -10.0, 20.0]]]
+  ramp_step: 4.0
+  switch:
+    type: fake_keys
+    presses: {{5: t, 19: y, 39: n, 59: y}}
+policy:
+  type: bc_rnn
+  device: cpu
+  rnn_hidden_dim: 8
+  rnn_num_layers: 1
+warm_start:
+  num_demos: 2
+deployment:
+  intv_fraction: null
+  num_episodes: 1
+train:
+  steps: 4
+  batch_size: 4
+  save_freq: 4
+  log_freq: 2
+eval:
+  n_episodes: 2
+  n_workers: 1
+rerun: false
+"""
+
+
+def test_rounds_on_a_robot_with_a_person_who_marks_outcomes(tmp_path):
+    """Each record session's keys (20 frames per episode): t at 5 takes over, y / n at 19, 39, 59
+    end episodes as success / failure. Demos: y, n (dropped), y. Evaluation (the policy alone, the
+    person judges): the takeover at 5 ends trial 1 as a failure, trial 2 ends with y. Round 1: the
+    person takes over at 5 and marks success at 19."""
+    config = tmp_path / "robot_run.yaml"
+    out = tmp_path / "run"
+    config.write_text(ROBOT_RUN.format(out=out))
+    assert main(["rounds", f"--config_path={config}"]) == 0
+    rounds = json.loads((out / "results.json").read_text())["rounds"]
+    assert [r["success_rate"] for r in rounds] == [0.5, 0.5]
+    assert rounds[1]["team_success_rate"] == 1.0
+    demos = json.loads((out / "stages" / "record_round_000.json").read_text())
+    assert demos["episodes"] == 2 and demos["dropped_failed"] == 1
+    deployed = read_labels(out / "rounds" / "round_001")
+    assert np.flatnonzero(deployed.data_class == DataClass.INTV).tolist() == list(range(5, 20))
+    trials = read_labels(next((out / "eval" / "trials").iterdir()))
+    assert np.bincount(trials.episode_index).tolist() == [6, 14]  # ended at frame 5, then by y
+
+
+def test_the_so101_rounds_config_builds_its_devices_and_names_the_missing_port(tmp_path, capsys):
+    config = Path(__file__).resolve().parents[1] / "configs" / "so101.yaml"
+    line = one_line_error(capsys, [
+        "rounds", f"--config_path={config}", f"--output_dir={tmp_path / 'run'}", "--policy.device=cpu",
+        "--robot.port=/dev/ttyNOPE0",
+    ])  # fmt: skip
+    assert "--robot.port=/dev/ttyNOPE0" in line and "lerobot-find-port" in line

@@ -6,7 +6,8 @@ Examples::
         --dataset.root=data/demos --dataset.num_episodes=10
     lerobot-sirius record --env.type=robosuite --env.task=Lift --teleop.type=spacemouse \\
         --policy.path=outputs/pi1 --dataset.root=data/round1 --dataset.round=1 --display_data=true
-    lerobot-sirius record --robot.type=so100_follower --robot.port=/dev/ttyACM0 --teleop.type=gamepad \\
+    lerobot-sirius record --robot.type=so101_follower --robot.port=/dev/ttyACM0 --robot.id=my_follower \\
+        --teleop.type=so101_leader --teleop.port=/dev/ttyACM1 --teleop.id=my_leader \\
         --dataset.single_task="pick the cube" --dataset.root=data/real_demos
 
 Prints the session summary as JSON. Exit code 130 / 143 when stopped by SIGINT / SIGTERM (the saved

@@ -12,6 +12,7 @@ from pathlib import Path
 import draccus
 
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.plugins import register_lerobot_robots
 from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.pipeline import run_rounds
@@ -23,6 +24,7 @@ CONFIG_PATH_FLAG = "--config_path="
 
 def parse_args(argv: list[str]) -> RoundsConfig:
     """``RoundsConfig`` from an optional ``--config_path`` YAML file and flags (``--data.from`` accepted)."""
+    register_lerobot_robots()
     config_path = None
     args = []
     for arg in argv:
@@ -40,11 +42,12 @@ def banner(cfg: RoundsConfig) -> str:
     operator = getattr(cfg.teleop, "type", None) or type(cfg.teleop).__name__
     source = f"deployment data from {cfg.source_dir}" if cfg.source_dir else f"operator {operator}"
     return "\n".join([
-        f"lerobot-sirius rounds: {cfg.method} on {cfg.env.task}, {cfg.rounds} rounds, {source}",
+        f"lerobot-sirius rounds: {cfg.method} on {cfg.task_name}, {cfg.rounds} rounds, {source}",
         f"  policy {cfg.policy.type}, {cfg.train.steps} training steps per policy, "
         f"{cfg.eval.n_episodes} evaluation trials per policy",
         f"  output {cfg.output_dir} (rerun the same command to resume)",
-        f"  expected run time: about {cfg.estimated_minutes():.0f} min on a 2-core CPU",
+        f"  expected run time: about {cfg.estimated_minutes():.0f} min "
+        + ("on a 2-core CPU" if cfg.robot is None else "(robot episodes in real time, training at --pace)"),
     ])  # fmt: skip
 
 
@@ -62,7 +65,7 @@ def main(argv: list[str]) -> int:
     print(banner(cfg), flush=True)
     with run_lock(cfg.output_dir):
         rows = run_rounds(cfg)
-    print(f"\n{cfg.method} on {cfg.env.task}:\n")
+    print(f"\n{cfg.method} on {cfg.task_name}:\n")
     print(results_table(rows))
     print("\n" + closing(cfg))
     return 0

@@ -86,6 +86,9 @@ class RecordConfig:
     # Append one JSON line per finished episode attempt (seed, saved, success, frames, interventions,
     # the operator's trace) to this file; a resumed session continues its seeds from it.
     outcomes_log: Path | None = None
+    # Evaluation trials on a real robot: the policy acts alone and the operator only judges (success or
+    # failure keys); a takeover still works, for safety, and ends the trial as a failure.
+    judge_only: bool = False
 
     def __post_init__(self) -> None:
         if (self.env is None) == (self.robot is None):
@@ -102,6 +105,8 @@ class RecordConfig:
             raise SiriusDataError("--dataset.round must be >= 1 for a deployment (--policy.path given)")
         if self.dataset.num_episodes < 1:
             raise SiriusDataError(f"--dataset.num_episodes={self.dataset.num_episodes} must be at least 1")
+        if self.judge_only and self.policy.path is None:
+            raise SiriusDataError("--judge_only=true needs a policy to judge (--policy.path)")
 
     @property
     def deployment(self) -> bool:

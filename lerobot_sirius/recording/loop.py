@@ -289,6 +289,8 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
         intv += data_class == DataClass.INTV
         with s.rate.phase("operator"):
             reason = end_reason(s, s.teleop.episode_events(), s.key_events(), streak, t == horizon - 1)
+        if s.cfg.judge_only and data_class == DataClass.INTV and reason not in ("interrupt", "estop"):
+            reason = "failure"  # the person had to step in: the policy did not do the task alone
         with s.rate.phase("record"):
             frame = {
                 **obs_frame,

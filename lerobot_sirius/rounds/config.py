@@ -7,6 +7,7 @@ from enum import StrEnum
 from pathlib import Path
 
 from lerobot.configs.policies import PreTrainedConfig
+from lerobot.robots.config import RobotConfig
 
 from lerobot_sirius.data.memory import MemoryConfig
 from lerobot_sirius.data.weighting import Scheme, WeightingConfig
@@ -171,6 +172,21 @@ class PaceConfig:
 
 
 @dataclass
+class RobotSessionConfig:
+    """``--dataset.*`` of a run on a real robot (``--robot.type=...``); simulation takes them from ``env``.
+
+    A real arm has no success signal: the operator ends each episode with the success or failure key,
+    and an episode that reaches ``episode_time_s`` unmarked is a failure.
+    """
+
+    single_task: str | None = None
+    fps: int = 30
+    episode_time_s: float = 60.0
+    reset_time_s: float = 10.0
+    video: bool = True
+
+
+@dataclass
 class RoundsConfig:
     """Warm start plus ``rounds`` rounds of deployment and learning (docs/architecture.md, "Data flow")."""
 
@@ -178,6 +194,10 @@ class RoundsConfig:
     rounds: int = 3
     method: str = Method.SIRIUS.value
     env: SimEnvConfig = field(default_factory=RobosuiteEnvConfig)
+    # A LeRobot robot instead of the simulator (docs/hardware.md): ``env`` is then unused, episodes are
+    # timed and judged by the operator, and evaluation is operator-judged trials of the policy alone.
+    robot: RobotConfig | None = None
+    dataset: RobotSessionConfig = field(default_factory=RobotSessionConfig)
     teleop: GatedTeleopConfig = field(default_factory=SimulatedOperatorConfig)
     policy: PreTrainedConfig = field(default_factory=BCRNNConfig)
     warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
@@ -208,14 +228,31 @@ class RoundsConfig:
                 f"--method={self.method} with --policy.type={self.policy.type}: the iql method and the "
                 "iql policy go together"
             )
+        if self.robot is not None and not self.dataset.single_task:
+            raise SiriusDataError("a run on --robot.type needs --dataset.single_task='...' (the task)")
+
+    @property
+    def task_name(self) -> str:
+        """What the run is about: the simulated task, or the real robot's task description."""
+        if self.robot is None:
+            return self.env.task
+        return f"{self.robot.type} ({self.dataset.single_task})"
+
+    def episode_frames(self) -> int:
+        """Frames of a full-length episode (the simulated horizon, or episode_time_s at fps)."""
+        if self.robot is None:
+            return int(self.env.episode_length or 0)
+        return round(self.dataset.episode_time_s * self.dataset.fps)
 
     def estimated_minutes(self) -> float:
         """Rough run time: demos, deployment and evaluation episodes, training steps, all at ``pace``."""
-        horizon = float(self.env.episode_length or 0) * self.pace.episode_length_share
+        horizon = self.episode_frames() * self.pace.episode_length_share
         deployed = self.deployment.num_episodes or self.deployment.max_episodes / 2
         recorded = 0 if self.data.from_dir else self.warm_start.num_demos + self.rounds * deployed
-        evaluated = (self.rounds + 1) * self.eval.n_episodes / max(1, self.eval.n_workers)
-        env_s = (recorded + evaluated) * horizon / self.pace.env_steps_per_s
+        workers = max(1, self.eval.n_workers) if self.robot is None else 1
+        evaluated = (self.rounds + 1) * self.eval.n_episodes / workers
+        steps_per_s = self.pace.env_steps_per_s if self.robot is None else self.dataset.fps
+        env_s = (recorded + evaluated) * horizon / steps_per_s
         train_s = (self.rounds + 1) * self.train.steps / self.pace.train_steps_per_s
         return (env_s + train_s) / 60.0
 

@@ -164,7 +164,7 @@ def write_reports(
 ) -> None:
     """``results.json``, the plots, the first/last round timelines and the rerun recording."""
     write_results(layout.results, rows, {
-        "method": cfg.method, "task": cfg.env.task, "num_rounds": cfg.rounds, "protocol": cfg.protocol,
+        "method": cfg.method, "task": cfg.task_name, "num_rounds": cfg.rounds, "protocol": cfg.protocol,
         "eval": {"checkpoints": cfg.eval.checkpoints, "report_trials": cfg.eval.n_episodes,
                  "report_seed": cfg.eval.seed, "selection_trials": cfg.eval.selection_episodes,
                  "selection_seed": cfg.eval.selection_seed, "top_k": cfg.eval.top_k},

@@ -27,7 +27,7 @@ from lerobot_sirius.data.memory_store import update_memory
 from lerobot_sirius.data.round_dataset import load_info, read_episodes, read_labels
 from lerobot_sirius.data.weighting import compute_weights
 from lerobot_sirius.errors import SiriusDataError
-from lerobot_sirius.evaluation import evaluate
+from lerobot_sirius.evaluation import evaluate, wilson_interval
 from lerobot_sirius.recording.config import RecordConfig, RecordDatasetConfig, StopConfig
 from lerobot_sirius.recording.loop import record
 from lerobot_sirius.references import PolicyRef, local_repo_id
@@ -65,34 +65,49 @@ def recorded_episodes(root: Path) -> int:
     return int(load_info(root)["total_episodes"]) if (root / "meta" / "info.json").is_file() else 0
 
 
+def session_dataset(cfg: RoundsConfig, root: Path, name: str, episodes: int, r: int) -> RecordDatasetConfig:
+    """Where and how a record session of the run writes: the simulator's fps and cameras, or the real
+    robot's ``--dataset.*`` settings (task, fps, episode and reset times)."""
+    common = {"repo_id": local_repo_id(f"{cfg.output_dir.name}_{name}"), "root": root,
+              "num_episodes": episodes, "round": r}  # fmt: skip
+    if cfg.robot is None:
+        return RecordDatasetConfig(**common, fps=cfg.env.fps, video=bool(cfg.env.cameras))
+    robot = cfg.dataset
+    return RecordDatasetConfig(
+        **common, fps=robot.fps, video=robot.video, single_task=robot.single_task,
+        episode_time_s=robot.episode_time_s, reset_time_s=robot.reset_time_s,
+    )  # fmt: skip
+
+
+def session_config(
+    cfg: RoundsConfig, dataset: RecordDatasetConfig, policy: Path | None, **options
+) -> RecordConfig:
+    """A ``lerobot-sirius record`` session of the run: in the simulator, or on the run's robot."""
+    teleop = dataclasses.replace(cfg.teleop)
+    if hasattr(teleop, "task") and cfg.robot is None:
+        teleop.task = cfg.env.task
+    if dataset.root.exists() and not (dataset.root / "meta" / "info.json").is_file():
+        shutil.rmtree(dataset.root)  # a kill while the dataset was being created: nothing was saved in it
+    return RecordConfig(
+        env=cfg.env if cfg.robot is None else None,
+        robot=cfg.robot,
+        teleop=teleop,
+        policy=PolicyRef(path=policy, device=cfg.policy.device or "cpu"),
+        dataset=dataset,
+        resume=dataset.root.exists(),
+        **options,
+    )
+
+
 def record_config(
     cfg: RoundsConfig, layout: RunLayout, r: int, episodes: int, policy: Path | None, stop_intv: int | None
 ) -> RecordConfig:
     """A ``lerobot-sirius record`` session appending to round ``r``'s dataset; failures are dropped."""
-    teleop = dataclasses.replace(cfg.teleop)
-    if hasattr(teleop, "task"):
-        teleop.task = cfg.env.task
-    root = layout.round_dataset(r)
-    if root.exists() and not (root / "meta" / "info.json").is_file():
-        shutil.rmtree(root)  # a kill while the dataset was being created: nothing was saved in it
-    return RecordConfig(
-        env=cfg.env,
-        teleop=teleop,
-        policy=PolicyRef(path=policy, device=cfg.policy.device or "cpu"),
-        dataset=RecordDatasetConfig(
-            repo_id=local_repo_id(f"{cfg.output_dir.name}_round_{r:03d}"),
-            root=root,
-            num_episodes=episodes,
-            round=r,
-            fps=cfg.env.fps,
-            video=bool(cfg.env.cameras),
-            keep_failed=False,
-        ),
-        stop=StopConfig(intv_frames=stop_intv),
-        resume=root.exists(),
-        seed=cfg.seed + ROUND_SEED_STRIDE * r,
-        outcomes_log=layout.outcomes(r),
-    )
+    dataset = session_dataset(cfg, layout.round_dataset(r), f"round_{r:03d}", episodes, r)
+    dataset.keep_failed = False
+    stop = StopConfig(intv_frames=stop_intv)
+    seed = cfg.seed + ROUND_SEED_STRIDE * r
+    return session_config(cfg, dataset, policy, stop=stop, seed=seed, outcomes_log=layout.outcomes(r))
 
 
 def check_recording(summary: dict, stage: str) -> None:
@@ -293,8 +308,37 @@ def launch_training(launcher: list[str], train_cfg: TrainConfig) -> None:
         raise SiriusDataError(f"--train.launcher: '{' '.join(command)}' exited with {done.returncode}")
 
 
+def judged_trials(cfg: RoundsConfig, path: Path, n_episodes: int, seed: int) -> dict:
+    """``n_episodes`` trials of one checkpoint alone on the real robot, each judged by the operator.
+
+    The trials are recorded (``eval/trials/``), so a stopped evaluation continues where it stopped.
+    """
+    name = f"{path.parents[2].name}_{path.parents[0].name}_{seed}"  # policy_001_002000_100000
+    root = cfg.output_dir / "eval" / "trials" / name
+    done = recorded_episodes(root)
+    start = time.perf_counter()
+    if done < n_episodes:
+        dataset = session_dataset(cfg, root, f"trials_{name}", n_episodes - done, 1)
+        summary = record(session_config(cfg, dataset, path, judge_only=True, seed=seed + done))
+        check_recording(summary, f"evaluation of {path}")
+    episodes = read_episodes(root)
+    if len(episodes) < n_episodes:
+        raise SiriusDataError(f"evaluation of {path}: trials stopped early ({len(episodes)} of {n_episodes})")
+    successes = int(np.count_nonzero(episodes.success)) if episodes.success is not None else 0
+    low, high = wilson_interval(successes, len(episodes))
+    return {
+        "task": cfg.task_name, "policy": str(path), "n_episodes": len(episodes), "judged_by": "operator",
+        "success_rate": successes / len(episodes), "success_ci95": [low, high],
+        "mean_episode_length": float(episodes.length.mean()), "wall_s": time.perf_counter() - start,
+        "trials": str(root),
+    }  # fmt: skip
+
+
 def evaluate_policy(cfg: RoundsConfig, path: Path, n_episodes: int, seed: int) -> dict:
-    """``n_episodes`` seeded trials (from ``seed``) of one checkpoint alone in the run's environment."""
+    """``n_episodes`` seeded trials (from ``seed``) of one checkpoint alone in the run's environment,
+    or operator-judged trials on the run's robot."""
+    if cfg.robot is not None:
+        return judged_trials(cfg, path, n_episodes, seed)
     return evaluate(
         task=cfg.env.task,
         policy_path=path,
