@@ -53,8 +53,11 @@ def device_errors(flag: str, config: Any) -> Iterator[None]:
     """Turn a missing SDK or an unreachable device inside the block into one line naming the device."""
     try:
         yield
-    except ModuleNotFoundError as e:
-        module = (e.name or "").split(".")[0]
+    except ImportError as e:
+        missing = e if isinstance(e, ModuleNotFoundError) else e.__cause__  # LeRobot re-raises some
+        if not isinstance(missing, ModuleNotFoundError):
+            raise
+        module = (missing.name or "").split(".")[0]
         raise SiriusDataError(
             f"{flag}.type={config.type} needs the Python package '{module}': {install_hint(module)}"
         ) from None

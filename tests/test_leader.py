@@ -277,3 +277,64 @@ def test_the_so101_rounds_config_builds_its_devices_and_names_the_missing_port(t
         "--robot.port=/dev/ttyNOPE0",
     ])  # fmt: skip
     assert "--robot.port=/dev/ttyNOPE0" in line and "lerobot-find-port" in line
+
+
+ARM_URDF = """<?xml version="1.0"?>
+<robot name="tiny_arm">
+  <link name="base"/>
+  {links}
+  <link name="tip"/>
+  <joint name="pan" type="revolute"><parent link="base"/><child link="l1"/><origin xyz="0 0 0.05"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+  <joint name="lift" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0 0 0.05"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+  <joint name="elbow" type="revolute"><parent link="l2"/><child link="l3"/><origin xyz="0.15 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+  <joint name="gripper" type="revolute"><parent link="l3"/><child link="jaw"/><origin xyz="0.15 0 0"/>
+    <axis xyz="1 0 0"/><limit lower="-3" upper="3" effort="10" velocity="5"/></joint>
+  <joint name="tip_joint" type="fixed"><parent link="l3"/><child link="tip"/><origin xyz="0.15 0 0"/></joint>
+</robot>
+"""
+INERTIA = 'ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"'
+INERTIAL = f'<inertial><mass value="0.1"/><inertia {INERTIA}/></inertial>'
+ARM_JOINTS = ["pan.pos", "lift.pos", "elbow.pos", "gripper.pos"]
+
+
+def test_an_end_effector_device_drives_a_joint_arm_through_placo_inverse_kinematics(tmp_path):
+    """The scripted person pushes +x at full deflection for the whole demonstration (30 frames of
+    4 mm): the tip follows the commanded path along +x, behind it by the lag of one IK step per frame
+    (measured: 97 of 120 mm, 15 mm of z drift), and the dataset keeps the joint commands and the
+    device's command."""
+    from lerobot.model.kinematics import RobotKinematics
+
+    from lerobot_sirius.teleop.kinematics import KinematicsConfig
+    from lerobot_sirius.testing.fakes import ScriptedOperatorConfig
+
+    urdf = tmp_path / "arm.urdf"
+    links = "".join(f'<link name="{n}">{INERTIAL}</link>' for n in ("l1", "l2", "l3", "jaw"))
+    urdf.write_text(ARM_URDF.format(links=links))
+    push = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)
+    step, start = 0.004, [0.0, -60.0, 120.0, 50.0]  # the tip 0.15 m out, with room to reach
+    cfg = RecordConfig(
+        robot=FakeJointFollowerConfig(joints=ARM_JOINTS, start=start),
+        teleop=ScriptedOperatorConfig(action=push),
+        dataset=RecordDatasetConfig(
+            root=tmp_path / "ee", single_task="reach", video=False, fps=FPS, episode_time_s=SECONDS,
+            reset_time_s=0.0, num_episodes=1,
+        ),
+        kinematics=KinematicsConfig(urdf_path=urdf, target_frame="tip", step_m=step, gripper_speed=2.0),
+        realtime=False,
+    )
+    record(cfg)
+    ds = LeRobotDataset("local/check", root=tmp_path / "ee").hf_dataset.with_format("numpy")
+    state, action, ee = (np.asarray(ds[k]) for k in ("observation.state", "action", "action.ee"))
+    np.testing.assert_allclose(ee, np.tile(push, (FRAMES, 1)))
+    np.testing.assert_allclose(state[1:], action[:-1], atol=1e-4)  # the joint command was sent
+    kinematics = RobotKinematics(str(urdf), "tip", [j.removesuffix(".pos") for j in ARM_JOINTS])
+    path = np.vstack([state, action[-1:]]).astype(np.float64)
+    tip = np.array([kinematics.forward_kinematics(q)[:3, 3] for q in path])
+    moved = tip[-1] - tip[0]
+    assert moved[0] == pytest.approx(FRAMES * step, rel=0.25)
+    assert abs(moved[1]) < 0.01 and abs(moved[2]) < 0.02
+    assert np.all(np.diff(tip[:, 0]) > 0)  # every frame moves the tip forward
+    assert action[-1, 3] > start[3]  # the open command moved the gripper joint away from closed (0)

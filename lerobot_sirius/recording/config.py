@@ -12,6 +12,7 @@ from lerobot_sirius.data.round_dataset import DEFAULT_PREINTV_FRAMES
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import PolicyRef, resolve_root
 from lerobot_sirius.teleop.config import GatedTeleopConfig
+from lerobot_sirius.teleop.kinematics import KinematicsConfig
 
 
 @dataclass
@@ -75,6 +76,8 @@ class RecordConfig:
     stop: StopConfig = field(default_factory=StopConfig)
     episode: EpisodeEndConfig = field(default_factory=EpisodeEndConfig)
     display: DisplayConfig = field(default_factory=DisplayConfig)
+    # An end-effector device (SpaceMouse, keyboard, gamepad) on a joint-space arm (docs/hardware.md).
+    kinematics: KinematicsConfig = field(default_factory=KinematicsConfig)
     # Spawn a rerun viewer showing cameras, state, action, class and interventions live.
     display_data: bool = False
     # Append to the existing dataset at --dataset.root (without it, an existing dataset is refused).

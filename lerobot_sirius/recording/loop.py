@@ -30,6 +30,7 @@ from lerobot.utils.constants import ACTION, OBS_STR
 from lerobot.utils.control_utils import init_keyboard_listener
 from tqdm import tqdm
 
+from lerobot_sirius.action_space import ACTION_NAMES
 from lerobot_sirius.data.keys import HANDOVER_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
 from lerobot_sirius.data.round_dataset import read_labels
@@ -46,6 +47,7 @@ from lerobot_sirius.robots.episodic import EpisodicRobot
 from lerobot_sirius.robots.robosuite_robot import RobosuiteRobot
 from lerobot_sirius.teleop.config import make_gated_teleoperator
 from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
+from lerobot_sirius.teleop.kinematics import EE_ACTION_FEATURE, EE_ACTION_FEATURES, EndEffectorOnJoints
 
 OUTCOME_FEATURES: dict[str, dict] = {
     "next.reward": {"dtype": "float32", "shape": (1,), "names": None},
@@ -81,9 +83,11 @@ def records_handover(cfg: RecordConfig) -> bool:
     return bool(getattr(type(cfg.teleop), "records_handover", False))
 
 
-def robot_features(robot: Robot, use_video: bool, handover: bool = False) -> dict[str, dict]:
+def robot_features(
+    robot: Robot, use_video: bool, handover: bool = False, ee: bool = False
+) -> dict[str, dict]:
     """Dataset features of what the robot observes and does, plus reward, done and success (and the
-    ``handover`` flag with a leader arm)."""
+    ``handover`` flag with a leader arm, ``action.ee`` with an end-effector device on joints)."""
     if isinstance(robot, EpisodicRobot):
         features = {k: dict(ft) for k, ft in robot.dataset_features.items()}
     else:
@@ -94,7 +98,8 @@ def robot_features(robot: Robot, use_video: bool, handover: bool = False) -> dic
     for ft in features.values():
         if ft["dtype"] == "video" and not use_video:
             ft["dtype"] = "image"
-    return {**features, **OUTCOME_FEATURES, **(HANDOVER_FEATURES if handover else {})}
+    extra = {**(HANDOVER_FEATURES if handover else {}), **(EE_ACTION_FEATURES if ee else {})}
+    return {**features, **OUTCOME_FEATURES, **extra}
 
 
 def check_teleop_actions(teleop: GatedTeleoperator, action_names: list[str]) -> None:
@@ -115,7 +120,10 @@ def make_teleop(cfg: RecordConfig, robot: Robot, features: dict[str, dict]) -> G
         teleop_cfg.task = task
     with device_errors("--teleop", teleop_cfg):
         teleop = make_gated_teleoperator(teleop_cfg)
-    teleop.observe_features(features)
+    if cfg.kinematics.enabled:
+        teleop = EndEffectorOnJoints(teleop, cfg.kinematics)
+    with device_errors("--kinematics", teleop_cfg):
+        teleop.observe_features(features)
     if hasattr(teleop, "attach"):
         if not isinstance(robot, EpisodicRobot):
             raise SiriusDataError(
@@ -302,6 +310,9 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
             }
             if HANDOVER_FEATURE in s.features:
                 frame[HANDOVER_FEATURE] = np.array([command.handover])
+            if EE_ACTION_FEATURE in s.features:
+                ee = command.ee_action if data_class != DataClass.ROBOT else None
+                frame[EE_ACTION_FEATURE] = np.zeros(len(ACTION_NAMES), np.float32) if ee is None else ee
             s.writer.add(frame, data_class)
             s.view.log_step(s.step, episode, obs_frame, action, data_class, intv)
         s.step += 1
@@ -474,7 +485,8 @@ def record(cfg: RecordConfig) -> dict:
     """Record one session as configured; returns the summary (see ``summarize``)."""
     policy = LoadedPolicy(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
     robot = make_robot(cfg)
-    features = robot_features(robot, cfg.dataset.video, handover=records_handover(cfg))
+    handover, ee = records_handover(cfg), cfg.kinematics.enabled
+    features = robot_features(robot, cfg.dataset.video, handover=handover, ee=ee)
     if policy is not None:
         policy.check_features(features)
     RoundWriter.check_target(cfg.dataset, features, cfg.resume)

@@ -34,12 +34,15 @@ class EpisodeEvent(StrEnum):
 class OperatorCommand:
     """One step's answer: whether the operator is in control, and their action (a flat float32 array).
 
-    ``handover`` marks a frame of a leader arm's handover ramp (:mod:`lerobot_sirius.teleop.handover`).
+    ``handover`` marks a frame of a leader arm's handover ramp (:mod:`lerobot_sirius.teleop.handover`);
+    ``ee_action`` is the end-effector command a joint action was mapped from
+    (:mod:`lerobot_sirius.teleop.kinematics`).
     """
 
     active: bool
     action: np.ndarray | None = None
     handover: bool = False
+    ee_action: np.ndarray | None = None
 
 
 class GatedTeleoperator(Teleoperator, abc.ABC):
