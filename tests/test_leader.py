@@ -104,7 +104,7 @@ def test_a_demonstration_starts_with_a_bounded_ramp_to_the_leader(demos):
     assert set(cols["class"].reshape(-1).tolist()) == {DataClass.DEMO}
 
 
-def test_ramp_frames_get_no_training_weight(demos):
+def test_ramp_frames_get_no_training_weight(demos, capsys):
     labels = read_labels(demos)
     assert labels.handover is not None and labels.handover.any()
     sampler = SiriusSampler(labels, WeightingConfig(scheme="uniform"), seq_length=1)
@@ -112,6 +112,11 @@ def test_ramp_frames_get_no_training_weight(demos):
     assert (weights[labels.handover] == 0).all() and (weights[~labels.handover] > 0).all()
     assert sampler.draw_probabilities()[labels.handover].sum() == 0
     assert sampler.weights.counts.sum() == (~labels.handover).sum()
+    assert main(["stats", f"--dataset.root={demos}"]) == 0  # stats shows the weights training uses
+    out = capsys.readouterr().out
+    assert f"handover frames (weight 0, not in P(c)): {labels.handover.sum()}" in out
+    demo_row = next(line for line in out.splitlines() if line.startswith("demo"))
+    assert demo_row.split()[1] == str((~labels.handover).sum())
 
 
 def test_key_takeover_and_hand_back_label_exactly_the_persons_frames(tmp_path, policy):

@@ -29,6 +29,8 @@ def render(report: dict) -> str:
         row = [c.label, entry["frames"], entry["share"], entry["target"], entry["weight"]]
         rows.append(row + ([sampled[c.label]] if sampled else []))
     out += ["", format_table(headers, rows)]
+    if report["handover_frames"]:
+        out.append(f"handover frames (weight 0, not in P(c)): {report['handover_frames']}")
     out += [f"warning: {line}" for line in report["warnings"]]
     round_rows = []
     for r, entry in report["rounds"].items():

@@ -50,12 +50,18 @@ def sampled_shares(labels: FrameLabels, cfg: StatsConfig) -> dict[str, float]:
 
 
 def summarize(labels: FrameLabels, weighting: WeightingConfig) -> dict:
-    """Frames, episodes, per-class weights and workload of a set of frames."""
+    """Frames, episodes, per-class weights and workload of a set of frames.
+
+    The weights are those training uses: over the frames it learns from, so a leader arm's handover
+    ramp frames (counted in ``handover_frames``) are left out of P(c), as in the sampler.
+    """
     episodes = EpisodeTable.from_labels(labels)
-    weights = compute_weights(labels.data_class, weighting)
+    trainable = labels.trainable()
+    weights = compute_weights(labels.data_class[trainable], weighting)
     return {
         "frames": len(labels),
         "episodes": len(episodes),
+        "handover_frames": int((~trainable).sum()),
         "classes": weights.as_dict(),
         "warnings": weights.warnings(),
         "workload": workload(episodes).as_dict(),
