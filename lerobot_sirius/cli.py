@@ -13,7 +13,7 @@ from draccus.utils import ParsingError
 
 from lerobot_sirius.console import setup_console, split_verbose
 from lerobot_sirius.errors import SiriusDataError
-from lerobot_sirius.stopping import Interrupted, resume_hint, stop_on_signals
+from lerobot_sirius.stopping import as_interruption, resume_hint, stop_on_signals
 
 COMMANDS: dict[str, str] = {
     "stats": "class counts, P(c), P*(c), w(c) and workload metrics of a dataset",
@@ -66,18 +66,24 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with stop_on_signals():
             return int(module.main(rest) or 0)
-    except Interrupted as stop:
+    except Exception as err:
+        stop = as_interruption(err)
+        if stop is None:
+            return report_error(name, err, verbose)
         print(resume_hint(name, stop), file=sys.stderr)
         return stop.exit_code
-    except (SiriusDataError, ParsingError) as err:
+
+
+def report_error(name: str, err: Exception, verbose: bool) -> int:
+    """One ``error:`` line for bad data, flags or damaged files; anything else is re-raised."""
+    if isinstance(err, (SiriusDataError, ParsingError)):
         print(f"lerobot-sirius {name}: error: {root_cause(err)}", file=sys.stderr)
         return 1
-    except OSError as err:
-        if verbose or err.filename is None:
-            raise
+    if isinstance(err, OSError) and not verbose and err.filename is not None:
         print(f"lerobot-sirius {name}: error: {err.filename}: {err.strerror or err} (the data there is "
               "damaged or incomplete; --verbose shows where it was read)", file=sys.stderr)  # fmt: skip
         return 1
+    raise err
 
 
 def root_cause(err: BaseException) -> BaseException:

@@ -1,7 +1,10 @@
 """How long runs stop: one rule for Ctrl-C and SIGTERM in ``rounds``, ``train`` and their workers.
 
 A signal raises :class:`Interrupted` in the main thread at once (the record loop instead finishes
-its step and drops the episode in progress, see ``recording/interrupts.py``). Work is never marked
+its step and drops the episode in progress, see ``recording/interrupts.py``). A library may turn that
+exception into one of its own: a pybind11 extension (MuJoCo's) that is being imported when the signal
+lands reports "ImportError: initialization failed". The signal is therefore also remembered, and
+:func:`as_interruption` recovers the interruption behind such an error. Work is never marked
 finished by an interruption: a stage writes its marker only after its outputs are complete, so the
 same command run again resumes where the signal struck. The command prints one line saying what was
 interrupted and exits 130 (SIGINT) or 143 (SIGTERM).
@@ -35,8 +38,24 @@ class Interrupted(Exception):
         return EXIT_CODES.get(self.signal_name, 1)
 
 
+# Signals received while ``stop_on_signals`` is active, oldest first.
+_received: list[str] = []
+
+
 def _raise(signum: int, frame: FrameType | None) -> None:
+    _received.append(signal.Signals(signum).name)
     raise Interrupted(signal.Signals(signum).name)
+
+
+def as_interruption(error: BaseException) -> Interrupted | None:
+    """The interruption behind ``error``: itself, one in its cause or context, or, when a signal was
+    received, a new one for that signal (a library turned ours into its own error); else None."""
+    seen: BaseException | None = error
+    while seen is not None:
+        if isinstance(seen, Interrupted):
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return Interrupted(_received[0]) if _received else None
 
 
 @contextlib.contextmanager
@@ -45,6 +64,7 @@ def stop_on_signals() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    _received.clear()
     previous = {sig: signal.signal(sig, _raise) for sig in HANDLED_SIGNALS}
     try:
         yield

@@ -19,12 +19,15 @@ import pytest
 
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.round_dataset import read_episodes
+from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.run_lock import LOCK_NAME, run_lock
+from lerobot_sirius.stopping import Interrupted, stop_on_signals
 from lerobot_sirius.testing.datasets import write_dataset
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lift_tiny.yaml"
-STEPS, EVAL_TRIALS, DEMOS, EPISODES = 300, 3, 3, 2
-FLAGS = ["--rounds=1", f"--train.steps={STEPS}", "--train.save_freq=100", "--train.log_freq=10",
+# 1000 steps: training lasts seconds even on an idle machine (the tiny policy trains ~270 steps/s).
+STEPS, EVAL_TRIALS, DEMOS, EPISODES = 1000, 3, 3, 2
+FLAGS = ["--rounds=1", f"--train.steps={STEPS}", "--train.save_freq=250", "--train.log_freq=10",
          f"--eval.n_episodes={EVAL_TRIALS}", "--rerun=false"]  # fmt: skip
 STOP_S = 10.0
 
@@ -170,10 +173,27 @@ def test_rerun_after_sigterms_finishes_with_the_configured_counts(interrupted_ru
 def test_rerun_after_sigkills_finishes_with_the_configured_counts(interrupted_runs):
     kills = interrupted_runs["kill"]
     for moment in ("warm start", "training"):
-        assert kills[moment]["reached"] and kills[moment]["code"] == -signal.SIGKILL
+        run = kills[moment]
+        assert run["reached"] and run["code"] == -signal.SIGKILL, (moment, run["code"], run["stderr"][-2000:])
     rerun = kills["rerun"]
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     check_configured_counts(interrupted_runs["base"] / "kill")
+
+
+def test_a_signal_a_library_turned_into_its_own_error_still_stops_the_stage(tmp_path):
+    """MuJoCo's pybind11 extension, imported when SIGTERM lands, reports 'ImportError: initialization
+    failed' instead of our Interrupted (seen in CI): the stage must still stop as interrupted."""
+    lost, stage = False, RunLayout(tmp_path).running("eval_policy_001")
+    with pytest.raises(Interrupted) as stopped, stop_on_signals(), stage:
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+        except Interrupted:
+            lost = True  # the extension swallows it ...
+        if lost:
+            raise ImportError("initialization failed")  # ... and raises its own, with no context
+    assert stopped.value.exit_code == 143
+    assert str(stopped.value) == "stopped by SIGTERM during eval_policy_001"
 
 
 def test_a_second_run_on_the_same_folder_is_refused_and_a_stale_lock_taken_over(tmp_path):

@@ -18,7 +18,7 @@ from pathlib import Path
 from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR
 
 from lerobot_sirius.errors import SiriusDataError
-from lerobot_sirius.stopping import Interrupted
+from lerobot_sirius.stopping import as_interruption
 
 OUTPUTS_KEY = "outputs"
 
@@ -115,10 +115,16 @@ class RunLayout:
 
     @contextlib.contextmanager
     def running(self, stage: str) -> Iterator[None]:
-        """Name ``stage`` in an :class:`Interrupted` raised while it runs (for the one-line message)."""
+        """Name ``stage`` in an :class:`Interrupted` raised while it runs (for the one-line message),
+        also when a library turned the interruption into an error of its own (``as_interruption``)."""
         try:
             yield
-        except Interrupted as stop:
+        except Exception as error:
+            stop = as_interruption(error)
+            if stop is None:
+                raise
             stop.during = stop.during or stage
             stop.args = (f"stopped by {stop.signal_name} during {stop.during}",)
-            raise
+            if stop is error:
+                raise
+            raise stop from error
