@@ -8,7 +8,9 @@ them back (and LeRobot's debug logs) for debugging:
   prints twice: through its own handler and again through Python logging;
 - LeRobot's "No accelerated backend detected" and "Device 'None' is not available" on a CPU machine,
   and its "Using video codec" note; PyOpenGL's "No OpenGL_accelerate module loaded";
-- numpy and ``datasets`` conversion warnings raised inside LeRobot's writer and statistics.
+- numpy and ``datasets`` conversion warnings raised inside LeRobot's writer and statistics;
+- robosuite logging our own stop (``stopped by SIGTERM``) when a signal lands while it builds an
+  observable: it logs the exception before raising its own, and the command prints the one stop line.
 
 Messages that are not on these lists are never dropped.
 """
@@ -38,6 +40,8 @@ KNOWN_LOG_NOISE: tuple[KnownNoise, ...] = (
     KnownNoise("robosuite_logs", "To setup, run:"),
     KnownNoise("robosuite_logs", "Could not import robosuite_models"),
     KnownNoise("robosuite_logs", "Could not load the mink-based whole-body IK"),
+    KnownNoise("robosuite_logs", "stopped by SIGINT"),
+    KnownNoise("robosuite_logs", "stopped by SIGTERM"),
     KnownNoise("", "No accelerated backend detected"),
     KnownNoise("lerobot.configs.policies", "Device 'None' is not available"),
     KnownNoise("OpenGL.acceleratesupport", "No OpenGL_accelerate module loaded"),
