@@ -49,8 +49,9 @@ def device_label(flag: str, config: Any) -> str:
 
 
 @contextmanager
-def device_errors(flag: str, config: Any) -> Iterator[None]:
-    """Turn a missing SDK or an unreachable device inside the block into one line naming the device."""
+def device_errors(device: str) -> Iterator[None]:
+    """Turn a missing SDK or an unreachable device inside the block into one line naming ``device``
+    (the flag the user set, e.g. ``device_label("--robot", cfg.robot)``)."""
     try:
         yield
     except ImportError as e:
@@ -58,8 +59,7 @@ def device_errors(flag: str, config: Any) -> Iterator[None]:
         if not isinstance(missing, ModuleNotFoundError):
             raise
         module = (missing.name or "").split(".")[0]
-        raise SiriusDataError(
-            f"{flag}.type={config.type} needs the Python package '{module}': {install_hint(module)}"
-        ) from None
+        hint = install_hint(module)
+        raise SiriusDataError(f"{device} needs the Python package '{module}': {hint}") from None
     except (ConnectionError, OSError) as e:
-        raise SiriusDataError(f"{device_label(flag, config)}: {one_line(e)}") from None
+        raise SiriusDataError(f"{device}: {one_line(e)}") from None

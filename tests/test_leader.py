@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.cli import main
@@ -108,7 +109,7 @@ def test_ramp_frames_get_no_training_weight(demos, capsys):
     labels = read_labels(demos)
     assert labels.handover is not None and labels.handover.any()
     sampler = SiriusSampler(labels, WeightingConfig(scheme="uniform"), seq_length=1)
-    weights = sampler.timestep_weights(__import__("torch").as_tensor(labels.index)).numpy().reshape(-1)
+    weights = sampler.timestep_weights(torch.as_tensor(labels.index)).numpy().reshape(-1)
     assert (weights[labels.handover] == 0).all() and (weights[~labels.handover] > 0).all()
     assert sampler.draw_probabilities()[labels.handover].sum() == 0
     assert sampler.weights.counts.sum() == (~labels.handover).sum()
@@ -343,3 +344,16 @@ def test_an_end_effector_device_drives_a_joint_arm_through_placo_inverse_kinemat
     assert abs(moved[1]) < 0.01 and abs(moved[2]) < 0.02
     assert np.all(np.diff(tip[:, 0]) > 0)  # every frame moves the tip forward
     assert action[-1, 3] > start[3]  # the open command moved the gripper joint away from closed (0)
+
+
+def test_a_missing_placo_is_one_line_with_the_extra_to_install(tmp_path, capsys, monkeypatch):
+    urdf = tmp_path / "arm.urdf"
+    links = "".join(f'<link name="{n}">{INERTIAL}</link>' for n in ("l1", "l2", "l3", "jaw"))
+    urdf.write_text(ARM_URDF.format(links=links))
+    monkeypatch.setitem(sys.modules, "placo", None)
+    line = one_line_error(capsys, record_args(
+        tmp_path, "--robot.type=fake_joint_follower", f"--robot.joints=[{','.join(ARM_JOINTS)}]",
+        "--teleop.type=scripted", f"--kinematics.urdf_path={urdf}",
+    ))  # fmt: skip
+    assert f"--kinematics.urdf_path={urdf} needs the Python package 'placo'" in line
+    assert "pip install 'lerobot-sirius[kinematics]'" in line

@@ -52,6 +52,10 @@ class FrameLabels:
         """Frames training may learn from: all but handover-ramp frames."""
         return np.ones(len(self), dtype=bool) if self.handover is None else ~self.handover
 
+    def trained_classes(self) -> np.ndarray:
+        """The class of every frame training learns from: what P(c) counts (sampler, stats, reports)."""
+        return self.data_class[self.trainable()]
+
     def in_episodes(self, episodes: np.ndarray | list[int]) -> FrameLabels:
         """Only the frames of the given episode indices."""
         return self.select(np.isin(self.episode_index, np.asarray(episodes)))

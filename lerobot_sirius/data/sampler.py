@@ -84,7 +84,7 @@ class SiriusSampler(Sampler[int]):
         trainable = kept.trainable()
         if not trainable.any():
             raise SiriusDataError("nothing to learn from: every kept frame is a handover ramp")
-        self.weights: ClassWeights = compute_weights(kept.data_class[trainable], weighting)
+        self.weights: ClassWeights = compute_weights(kept.trained_classes(), weighting)
         self._build_frame_tables(kept, np.where(trainable, kept.data_class, NUM_CLASSES))
         self._build_draw_table(kept, self._positions(kept.index, dataset_index))
         self.num_samples = int(num_samples if num_samples is not None else len(kept))

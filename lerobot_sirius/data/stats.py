@@ -56,12 +56,11 @@ def summarize(labels: FrameLabels, weighting: WeightingConfig) -> dict:
     ramp frames (counted in ``handover_frames``) are left out of P(c), as in the sampler.
     """
     episodes = EpisodeTable.from_labels(labels)
-    trainable = labels.trainable()
-    weights = compute_weights(labels.data_class[trainable], weighting)
+    weights = compute_weights(labels.trained_classes(), weighting)
     return {
         "frames": len(labels),
         "episodes": len(episodes),
-        "handover_frames": int((~trainable).sum()),
+        "handover_frames": int((~labels.trainable()).sum()),
         "classes": weights.as_dict(),
         "warnings": weights.warnings(),
         "workload": workload(episodes).as_dict(),

@@ -36,7 +36,7 @@ from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.errors import SiriusDataError
-from lerobot_sirius.hardware import device_errors
+from lerobot_sirius.hardware import device_errors, device_label
 from lerobot_sirius.policy_loading import LoadedPolicy
 from lerobot_sirius.recording.config import RecordConfig
 from lerobot_sirius.recording.interrupts import InterruptGuard
@@ -74,7 +74,7 @@ def make_robot(cfg: RecordConfig) -> Robot:
         if cfg.env.fps != cfg.dataset.fps:
             raise SiriusDataError(f"--env.fps={cfg.env.fps} and --dataset.fps={cfg.dataset.fps} must agree")
         return RobosuiteRobot.from_gym(cfg.env)
-    with device_errors("--robot", cfg.robot):
+    with device_errors(device_label("--robot", cfg.robot)):
         return make_robot_from_config(cfg.robot)
 
 
@@ -118,12 +118,12 @@ def make_teleop(cfg: RecordConfig, robot: Robot, features: dict[str, dict]) -> G
     if task is not None and getattr(teleop_cfg, "task", task) != task:
         logging.info("--teleop.task set to the robot's task %s", task)
         teleop_cfg.task = task
-    with device_errors("--teleop", teleop_cfg):
+    device = device_label("--teleop", teleop_cfg)
+    with device_errors(device):
         teleop = make_gated_teleoperator(teleop_cfg)
     if cfg.kinematics.enabled:
         teleop = EndEffectorOnJoints(teleop, cfg.kinematics)
-    with device_errors("--kinematics", teleop_cfg):
-        teleop.observe_features(features)
+    teleop.observe_features(features)
     if hasattr(teleop, "attach"):
         if not isinstance(robot, EpisodicRobot):
             raise SiriusDataError(
@@ -131,7 +131,7 @@ def make_teleop(cfg: RecordConfig, robot: Robot, features: dict[str, dict]) -> G
                 "--robot.type=robosuite_sim)"
             )
         teleop.attach(robot.env)
-    with device_errors("--teleop", teleop_cfg):
+    with device_errors(device):
         teleop.connect()
     return teleop
 
@@ -495,7 +495,7 @@ def record(cfg: RecordConfig) -> dict:
     writer = None
     view = LiveView(cfg.display_data, cfg.display.save)
     try:
-        with device_errors("--robot", robot.config):
+        with device_errors(device_label("--robot", robot.config)):
             robot.connect()
         teleop = make_teleop(cfg, robot, features)
         check_teleop_actions(teleop, list(features[ACTION]["names"]))

@@ -220,7 +220,7 @@ def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: Run
         shutil.rmtree(out, ignore_errors=True)
         plan = update_memory(sources, out, cfg.memory)
         labels = read_labels(out)
-        weights = compute_weights(labels.data_class[labels.trainable()], cfg.weighting)
+        weights = compute_weights(labels.trained_classes(), cfg.weighting)
         layout.finish(
             stage,
             {

@@ -26,6 +26,7 @@ from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_sirius.action_space import ACTION_NAMES
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.hardware import device_errors
 from lerobot_sirius.teleop.gated import EpisodeEvent, GatedTeleoperator, OperatorCommand
 
 EE_ACTION_FEATURE = "action.ee"
@@ -104,7 +105,6 @@ class EndEffectorOnJoints(GatedTeleoperator):
     def observe_features(self, features: dict[str, dict]) -> None:
         """Build the kinematics pipeline for the robot's joints (its action names)."""
         self._joints = list(features[ACTION]["names"])
-        motors = [name.removesuffix(JOINT_SUFFIX) for name in self._joints]
         if not all(name.endswith(JOINT_SUFFIX) for name in self._joints):
             raise SiriusDataError(
                 f"--kinematics.urdf_path: the robot's actions {self._joints} are not joint positions (*.pos)"
@@ -114,7 +114,9 @@ class EndEffectorOnJoints(GatedTeleoperator):
         if missing:
             raise SiriusDataError(f"--kinematics.urdf_path: the robot's {OBS_STATE} lacks {missing}")
         self._state_index = np.array([state.index(n) for n in self._joints])
-        self._pipeline = kinematics_pipeline(self.config, motors)
+        motors = [name.removesuffix(JOINT_SUFFIX) for name in self._joints]
+        with device_errors(f"--kinematics.urdf_path={self.config.urdf_path}"):
+            self._pipeline = kinematics_pipeline(self.config, motors)
         self.device.observe_features(features)
 
     def reset_episode(self, seed: int | None = None) -> None:

@@ -41,35 +41,12 @@ SO101_JOINTS: tuple[str, ...] = tuple(
 )
 
 
-@RobotConfig.register_subclass("fake_follower")
-@dataclass
-class FakeFollowerConfig(RobotConfig):
-    """A follower whose position moves by ``step_m`` metres per unit of the dx, dy, dz commands."""
 
-    step_m: float = 0.01
-    calibration_dir: Path | None = None
+class NoHardware:
+    """What a device without hardware does for LeRobot's connection and calibration API: connecting
+    flips a flag, there is nothing to calibrate or configure, and no feedback channel."""
 
-
-class FakeFollower(Robot):
-    """Integrates its end-effector commands into a position; see the module docstring."""
-
-    config_class = FakeFollowerConfig
-    name = "fake_follower"
-
-    def __init__(self, config: FakeFollowerConfig):
-        super().__init__(config)
-        self.config = config
-        self.position = np.zeros(len(POSITION_NAMES))
-        self.sent: list[np.ndarray] = []
-        self._connected = False
-
-    @property
-    def observation_features(self) -> dict:
-        return dict.fromkeys(POSITION_NAMES, float)
-
-    @property
-    def action_features(self) -> dict:
-        return dict.fromkeys(ACTION_NAMES, float)
+    _connected = False
 
     @property
     def is_connected(self) -> bool:
@@ -82,11 +59,51 @@ class FakeFollower(Robot):
     def connect(self, calibrate: bool = True) -> None:
         self._connected = True
 
+    def disconnect(self) -> None:
+        self._connected = False
+
     def calibrate(self) -> None:
         """Nothing to calibrate."""
 
     def configure(self) -> None:
         """Nothing to configure."""
+
+    @property
+    def feedback_features(self) -> dict:
+        return {}
+
+    def send_feedback(self, feedback: dict[str, Any]) -> None:
+        """No feedback channel."""
+
+
+@RobotConfig.register_subclass("fake_follower")
+@dataclass
+class FakeFollowerConfig(RobotConfig):
+    """A follower whose position moves by ``step_m`` metres per unit of the dx, dy, dz commands."""
+
+    step_m: float = 0.01
+    calibration_dir: Path | None = None
+
+
+class FakeFollower(NoHardware, Robot):
+    """Integrates its end-effector commands into a position; see the module docstring."""
+
+    config_class = FakeFollowerConfig
+    name = "fake_follower"
+
+    def __init__(self, config: FakeFollowerConfig):
+        super().__init__(config)
+        self.config = config
+        self.position = np.zeros(len(POSITION_NAMES))
+        self.sent: list[np.ndarray] = []
+
+    @property
+    def observation_features(self) -> dict:
+        return dict.fromkeys(POSITION_NAMES, float)
+
+    @property
+    def action_features(self) -> dict:
+        return dict.fromkeys(ACTION_NAMES, float)
 
     def get_observation(self) -> dict[str, Any]:
         return dict(zip(POSITION_NAMES, self.position.tolist(), strict=True))
@@ -97,8 +114,6 @@ class FakeFollower(Robot):
         self.position += self.config.step_m * command[: len(POSITION_NAMES)]
         return action
 
-    def disconnect(self) -> None:
-        self._connected = False
 
 
 @GatedTeleopConfig.register_subclass("scripted")
@@ -110,7 +125,7 @@ class ScriptedOperatorConfig(GatedTeleopConfig):
     action: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0)
 
 
-class ScriptedOperator(GatedTeleoperator):
+class ScriptedOperator(NoHardware, GatedTeleoperator):
     """A person who follows a script; with no policy running it acts at every frame (demonstrations)."""
 
     config_class = ScriptedOperatorConfig
@@ -120,17 +135,7 @@ class ScriptedOperator(GatedTeleoperator):
         super().__init__(config)
         self.config = config
         self.frame = 0
-        self._connected = False
 
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
-
-    def connect(self, calibrate: bool = True) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self._connected = False
 
     def get_action(self) -> dict[str, float]:
         return dict(zip(ACTION_NAMES, self.config.action, strict=True))
@@ -170,7 +175,7 @@ class FakeJointFollowerConfig(RobotConfig):
     calibration_dir: Path | None = None
 
 
-class FakeJointFollower(Robot):
+class FakeJointFollower(NoHardware, Robot):
     """Servos that reach each commanded joint position within the frame; see the module docstring."""
 
     config_class = FakeJointFollowerConfig
@@ -186,7 +191,6 @@ class FakeJointFollower(Robot):
         self.position = np.array(start, dtype=float)
         self.positions: list[np.ndarray] = [self.position.copy()]
         self.bus = FakeBus()
-        self._connected = False
 
     @property
     def observation_features(self) -> dict:
@@ -195,23 +199,6 @@ class FakeJointFollower(Robot):
     @property
     def action_features(self) -> dict:
         return dict.fromkeys(self.config.joints, float)
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def connect(self, calibrate: bool = True) -> None:
-        self._connected = True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate."""
-
-    def configure(self) -> None:
-        """Nothing to configure."""
 
     def get_observation(self) -> dict[str, Any]:
         return dict(zip(self.config.joints, self.position.tolist(), strict=True))
@@ -224,8 +211,6 @@ class FakeJointFollower(Robot):
         self.positions.append(self.position.copy())
         return action
 
-    def disconnect(self) -> None:
-        self._connected = False
 
 
 @TeleoperatorConfig.register_subclass("fake_leader")
@@ -239,7 +224,7 @@ class FakeLeaderConfig(TeleoperatorConfig):
     script: list[tuple[int, list[float]]] = field(default_factory=list)
 
 
-class FakeLeader(Teleoperator):
+class FakeLeader(NoHardware, Teleoperator):
     """The scripted leader arm; see :class:`FakeLeaderConfig`."""
 
     config_class = FakeLeaderConfig
@@ -249,32 +234,10 @@ class FakeLeader(Teleoperator):
         super().__init__(config)
         self.config = config
         self.frame = 0
-        self._connected = False
 
     @property
     def action_features(self) -> dict:
         return dict.fromkeys(self.config.joints, float)
-
-    @property
-    def feedback_features(self) -> dict:
-        return {}
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def connect(self, calibrate: bool = True) -> None:
-        self._connected = True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate."""
-
-    def configure(self) -> None:
-        """Nothing to configure."""
 
     def pose_at(self, frame: int) -> np.ndarray:
         if not self.config.script:
@@ -288,11 +251,6 @@ class FakeLeader(Teleoperator):
         self.frame += 1
         return dict(zip(self.config.joints, pose.tolist(), strict=True))
 
-    def send_feedback(self, feedback: dict[str, Any]) -> None:
-        """No feedback channel."""
-
-    def disconnect(self) -> None:
-        self._connected = False
 
 
 @TeleoperatorConfig.register_subclass("fake_keys")
@@ -303,7 +261,7 @@ class FakeKeysConfig(TeleoperatorConfig):
     presses: dict[int, str] = field(default_factory=dict)
 
 
-class FakeKeys(Teleoperator):
+class FakeKeys(NoHardware, Teleoperator):
     """A scripted hand on the keyboard or pedal; ``get_action`` names the keys held, like LeRobot's
     ``keyboard`` teleoperator."""
 
@@ -314,43 +272,16 @@ class FakeKeys(Teleoperator):
         super().__init__(config)
         self.config = config
         self.frame = 0
-        self._connected = False
 
     @property
     def action_features(self) -> dict:
         return {}
-
-    @property
-    def feedback_features(self) -> dict:
-        return {}
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
-
-    @property
-    def is_calibrated(self) -> bool:
-        return True
-
-    def connect(self, calibrate: bool = True) -> None:
-        self._connected = True
-
-    def calibrate(self) -> None:
-        """Nothing to calibrate."""
-
-    def configure(self) -> None:
-        """Nothing to configure."""
 
     def get_action(self) -> dict[str, Any]:
         key = self.config.presses.get(self.frame)
         self.frame += 1
         return {} if key is None else {key: None}
 
-    def send_feedback(self, feedback: dict[str, Any]) -> None:
-        """No feedback channel."""
-
-    def disconnect(self) -> None:
-        self._connected = False
 
 
 GatedFakeLeaderConfig = register_gated_leader("fake_leader")
