@@ -22,6 +22,7 @@ COMMANDS: dict[str, str] = {
     "record": "record demonstrations or a gated deployment (operator takes over) into a round dataset",
     "train": "train a policy (bc_rnn, act, diffusion) with Sirius weighting on LeRobot's training loop",
     "rounds": "warm start + rounds of gated deployment and learning (the paper's protocol)",
+    "study": "the paper's comparisons and ablations over seeds, resumable, with one report",
     "viz": "rerun: intervention timelines, workload per round, rollout playback",
     "push": "push a round/memory dataset or a trained policy to a hub",
     "pull": "pull a dataset or a policy from a hub into a local root",
@@ -31,7 +32,7 @@ COMMANDS: dict[str, str] = {
 MODULES: dict[str, str] = {"import": "import_demos"}
 
 # Boolean switches that may be given bare (``--json``) as well as draccus-style (``--json=true``).
-BARE_SWITCHES = ("--json", "--resume", "--serve")
+BARE_SWITCHES = ("--json", "--resume", "--serve", "--dry_run", "--report_only")
 GLOBAL_FLAGS = "  --verbose  show the third-party notes the commands hide, and debug logs"
 
 

@@ -104,8 +104,6 @@ def _share_rows(data_class: np.ndarray) -> list[str]:
     return [f"| {c.name} | {int(counts[c])} | {counts[c] / total:.3f} |" for c in DataClass]
 
 
-
-
 def sirius_card_description(root: Path) -> str:
     """Markdown for the card: rounds, class shares (overall) and workload metrics per round."""
     labels = read_labels(root)

@@ -11,6 +11,11 @@ interrupted and exits 130 (SIGINT) or 143 (SIGTERM).
 
 Worker processes (the parallel protocol, evaluation pools) leave SIGINT to the parent, which stops
 them itself, so a Ctrl-C in a terminal prints one line rather than a traceback per process.
+
+Some work must not be cut short: importing robosuite imports the glfw package, which runs a child
+Python to check its library's version, and an interruption raised inside that import leaves the
+child behind, outliving the run. Inside :func:`signals_deferred` a signal is remembered and raised
+when the block ends.
 """
 
 from __future__ import annotations
@@ -40,11 +45,31 @@ class Interrupted(Exception):
 
 # Signals received while ``stop_on_signals`` is active, oldest first.
 _received: list[str] = []
+# Signals held back by ``signals_deferred`` (one entry per nesting level is enough: any raises).
+_deferral = {"depth": 0, "pending": None}
 
 
 def _raise(signum: int, frame: FrameType | None) -> None:
-    _received.append(signal.Signals(signum).name)
-    raise Interrupted(signal.Signals(signum).name)
+    name = signal.Signals(signum).name
+    _received.append(name)
+    if _deferral["depth"]:
+        _deferral["pending"] = _deferral["pending"] or name
+        return
+    raise Interrupted(name)
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """A signal that arrives inside the block raises :class:`Interrupted` when the block ends."""
+    _deferral["depth"] += 1
+    try:
+        yield
+    finally:
+        _deferral["depth"] -= 1
+    pending = _deferral["pending"]
+    if pending and not _deferral["depth"]:
+        _deferral["pending"] = None
+        raise Interrupted(pending)
 
 
 def as_interruption(error: BaseException) -> Interrupted | None:

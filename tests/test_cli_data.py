@@ -75,6 +75,19 @@ def test_stats_table_and_schemes(rounds_dataset, capsys):
     assert report["classes"]["preintv"]["frames"] == 6 * 5
 
 
+def test_stats_as_robot_counts_a_removed_class_as_robot(rounds_dataset, capsys):
+    args = ("stats", f"--dataset.root={rounds_dataset}", "--sampler.draws=50000", "--json")
+    plain = json.loads(run_inline(capsys, *args).stdout)
+    removed = json.loads(run_inline(capsys, *args, "--weighting.as_robot=[intv]").stdout)
+    assert removed["classes"]["intv"]["frames"] == 0 and removed["classes"]["intv"]["target"] == 0
+    robot = plain["classes"]["robot"]["frames"] + plain["classes"]["intv"]["frames"]
+    assert removed["classes"]["robot"]["frames"] == robot
+    assert removed["sampled"]["intv"] == 0 and removed["sampled"]["robot"] > plain["sampled"]["robot"]
+    assert removed["workload"] == plain["workload"]
+    bad = run_inline(capsys, "stats", f"--dataset.root={rounds_dataset}", "--weighting.as_robot=[robot]")
+    assert bad.returncode == 1 and "--weighting.as_robot" in bad.stderr
+
+
 def test_memory_plan_and_materialise(rounds_dataset, tmp_path, capsys):
     out = run_inline(
         capsys,

@@ -177,6 +177,18 @@ def test_deployment_labels_robot_intv_and_preintv(tmp_path, weak_policy):
     assert logged.num_rows == classes.size
 
 
+def test_a_deployment_depends_on_its_seed_only(tmp_path, weak_policy):
+    """The policy's sampling is seeded per episode: whatever ran before, the same seed records the same
+    actions (methods deploying the same policy then record the same round)."""
+    actions = []
+    for name in ("first", "second"):
+        torch.rand(1000)  # some other work moved the global RNG in between
+        run(tmp_path / name, env=lift_env(horizon=160), teleop=operator(), policy=weak_policy,
+            dataset_round=1, dataset_num_episodes=1, dataset_keep_failed=True, seed=7)  # fmt: skip
+        actions.append(np.asarray(episode_columns(tmp_path / name, [0])[0]))
+    np.testing.assert_array_equal(actions[0], actions[1])
+
+
 def test_failed_episodes_are_dropped_counted_and_logged_and_seeds_continue(tmp_path):
     root, log = tmp_path / "demos", tmp_path / "outcomes.jsonl"
     # 10 steps are too few for the expert to lift the cube: every attempt fails and is dropped
@@ -186,7 +198,9 @@ def test_failed_episodes_are_dropped_counted_and_logged_and_seeds_continue(tmp_p
     assert short["episodes_saved"] == 0 and not root.exists()  # an empty dataset is not left behind
     lines = [json.loads(line) for line in log.read_text().splitlines()]
     assert [(e["seed"], e["saved"], e["success"]) for e in lines] == [
-        (0, False, False), (1, False, False), (2, False, False)
+        (0, False, False),
+        (1, False, False),
+        (2, False, False),
     ]
     done = run(root, env=lift_env(horizon=80), dataset_num_episodes=2, dataset_keep_failed=False,
                outcomes_log=log)  # fmt: skip

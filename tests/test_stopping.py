@@ -21,12 +21,13 @@ from lerobot_sirius.cli import main
 from lerobot_sirius.data.round_dataset import read_episodes
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.run_lock import LOCK_NAME, run_lock
-from lerobot_sirius.stopping import Interrupted, stop_on_signals
+from lerobot_sirius.stopping import Interrupted, signals_deferred, stop_on_signals
 from lerobot_sirius.testing.datasets import write_dataset
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lift_tiny.yaml"
-# 1000 steps: training lasts seconds even on an idle machine (the tiny policy trains ~270 steps/s).
-STEPS, EVAL_TRIALS, DEMOS, EPISODES = 1000, 3, 3, 2
+# 2000 steps: training lasts several seconds even on an idle machine (the tiny policy trains ~270
+# steps/s), so the watcher sees the training stage under way before it ends.
+STEPS, EVAL_TRIALS, DEMOS, EPISODES = 2000, 3, 3, 2
 FLAGS = ["--rounds=1", f"--train.steps={STEPS}", "--train.save_freq=250", "--train.log_freq=10",
          f"--eval.n_episodes={EVAL_TRIALS}", "--rerun=false"]  # fmt: skip
 STOP_S = 10.0
@@ -194,6 +195,48 @@ def test_a_signal_a_library_turned_into_its_own_error_still_stops_the_stage(tmp_
             raise ImportError("initialization failed")  # ... and raises its own, with no context
     assert stopped.value.exit_code == 143
     assert str(stopped.value) == "stopped by SIGTERM during eval_policy_001"
+
+
+def test_a_signal_inside_a_deferred_block_stops_the_run_when_the_block_ends():
+    """Importing robosuite starts glfw's version-check child; cut short, it outlives the run (seen in CI)."""
+    finished = False
+    with pytest.raises(Interrupted) as stopped, stop_on_signals():
+        with signals_deferred():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.5)
+            finished = True
+        time.sleep(5)  # not reached
+    assert finished and stopped.value.exit_code == 143
+
+
+IMPORT_STOPPED_AT_ITS_CHILD = """
+import os, signal, sys, time
+from lerobot_sirius.stopping import Interrupted, stop_on_signals
+children = []
+def stop_at_first_child(event, args):
+    if event == "subprocess.Popen" and not children:
+        children.append(args[0])
+        os.kill(os.getpid(), signal.SIGTERM)
+sys.addaudithook(stop_at_first_child)
+try:
+    with stop_on_signals():
+        import lerobot_sirius.envs.robosuite_lib
+        time.sleep(30)
+except Interrupted as stop:
+    print(len(children), "glfw.library" in sys.modules, flush=True)
+    sys.exit(stop.exit_code)
+"""
+
+
+def test_a_sigterm_while_robosuite_starts_glfws_child_leaves_nothing_behind():
+    """The signal lands as glfw starts its version-check child: the import still completes (so glfw
+    waits for its child), then the run stops."""
+    env = {**os.environ, "MUJOCO_GL": "osmesa"}
+    proc = subprocess.Popen([sys.executable, "-c", IMPORT_STOPPED_AT_ITS_CHILD], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True, env=env)  # fmt: skip
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143 and out.split() == ["1", "True"], (out, err[-1500:])
+    assert group_gone(proc.pid)
 
 
 def test_a_second_run_on_the_same_folder_is_refused_and_a_stale_lock_taken_over(tmp_path):

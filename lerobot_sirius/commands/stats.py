@@ -62,8 +62,7 @@ def render(report: dict) -> str:
     w = report["workload"]
     out += [
         "",
-        "workload (deployment episodes): "
-        + ", ".join(f"{k}={fmt(v)}" for k, v in w.items()),
+        "workload (deployment episodes): " + ", ".join(f"{k}={fmt(v)}" for k, v in w.items()),
     ]
     return "\n".join(out)
 

@@ -36,6 +36,11 @@ class FrameLabels:
         """A copy with PREINTV re-derived from the ROBOT/INTV labels with another window length."""
         return replace(self, data_class=relabel_episodes(self.data_class, self.episode_index, window))
 
+    def as_robot(self, classes: list[DataClass]) -> FrameLabels:
+        """A copy in which the frames of ``classes`` are labelled ROBOT."""
+        merged = np.where(np.isin(self.data_class, classes), DataClass.ROBOT, self.data_class)
+        return replace(self, data_class=merged.astype(self.data_class.dtype))
+
     def select(self, mask: np.ndarray) -> FrameLabels:
         """Rows where ``mask`` is true."""
         return FrameLabels(

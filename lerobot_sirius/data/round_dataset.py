@@ -105,8 +105,9 @@ def load_info(root: str | Path) -> dict:
         return json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as err:
         if sealed.is_file():
-            logging.warning("%s: unreadable (a kill cut its rewrite short); restored from %s",
-                            path, sealed.name)
+            logging.warning(
+                "%s: unreadable (a kill cut its rewrite short); restored from %s", path, sealed.name
+            )
             shutil.copyfile(sealed, path)
             return json.loads(path.read_text())
         reason = err.msg if isinstance(err, json.JSONDecodeError) else str(err)

@@ -42,7 +42,7 @@ from torch.utils.data import Sampler
 
 from lerobot_sirius.data.frames import FrameLabels
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES
-from lerobot_sirius.data.weighting import ClassWeights, Mode, WeightingConfig, compute_weights
+from lerobot_sirius.data.weighting import ClassWeights, Mode, WeightingConfig, compute_weights, relabel
 from lerobot_sirius.errors import SiriusDataError
 
 
@@ -65,8 +65,7 @@ class SiriusSampler(Sampler[int]):
     ) -> None:
         if seq_length < 1:
             raise SiriusDataError(f"seq_length must be >= 1, got {seq_length}")
-        if weighting.preintv_frames is not None:
-            labels = labels.with_preintv(weighting.preintv_frames)
+        labels = relabel(labels, weighting)
         self.weighting = weighting
         self.mode = Mode(weighting.mode)
         self.seq_length = seq_length

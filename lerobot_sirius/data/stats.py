@@ -13,7 +13,7 @@ from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
 from lerobot_sirius.data.labels import CLASS_LABELS
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.data.sampler import SiriusSampler
-from lerobot_sirius.data.weighting import WeightingConfig, compute_weights
+from lerobot_sirius.data.weighting import WeightingConfig, compute_weights, relabel
 from lerobot_sirius.data.workload import workload, workload_by_round
 from lerobot_sirius.references import DatasetRef
 
@@ -53,10 +53,11 @@ def summarize(labels: FrameLabels, weighting: WeightingConfig) -> dict:
     """Frames, episodes, per-class weights and workload of a set of frames.
 
     The weights are those training uses: over the frames it learns from, so a leader arm's handover
-    ramp frames (counted in ``handover_frames``) are left out of P(c), as in the sampler.
+    ramp frames (counted in ``handover_frames``) are left out of P(c), as in the sampler, and the
+    classes are relabelled as training relabels them; the workload counts the recorded labels.
     """
     episodes = EpisodeTable.from_labels(labels)
-    weights = compute_weights(labels.trained_classes(), weighting)
+    weights = compute_weights(relabel(labels, weighting).trained_classes(), weighting)
     return {
         "frames": len(labels),
         "episodes": len(episodes),
@@ -71,8 +72,6 @@ def compute_stats(cfg: StatsConfig) -> dict:
     """The full ``stats`` report as a JSON-ready dict."""
     root = cfg.dataset.resolve_root()
     labels = read_labels(root)
-    if cfg.weighting.preintv_frames is not None:
-        labels = labels.with_preintv(cfg.weighting.preintv_frames)
     report = {"dataset": str(root), "scheme": cfg.weighting.scheme, **summarize(labels, cfg.weighting)}
     by_round = workload_by_round(EpisodeTable.from_labels(labels))
     report["rounds"] = {

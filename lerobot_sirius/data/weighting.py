@@ -16,12 +16,13 @@ renormalised; a memory with one class only (e.g. only DEMO) gets w = 1. Absent c
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import StrEnum
 
 import numpy as np
 
-from lerobot_sirius.data.labels import NUM_CLASSES, DataClass
+from lerobot_sirius.data.frames import FrameLabels
+from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
 from lerobot_sirius.errors import SiriusDataError, check_choice
 
 
@@ -50,9 +51,16 @@ class WeightingConfig:
     p_preintv: float = 0.0
     # Re-derive PREINTV at training time with this window (frames); None keeps the recorded labels.
     preintv_frames: int | None = None
+    # Classes counted as ROBOT before weighting, e.g. '[intv]' (the paper's class-removal ablation:
+    # the class loses its own target and its frames take ROBOT's weight).
+    as_robot: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         check_choice(self.scheme, list(Scheme), "--weighting.scheme")
+        for name in self.as_robot:
+            check_choice(
+                name, [c for c in CLASS_LABELS if c != DataClass.ROBOT.label], "--weighting.as_robot"
+            )
         check_choice(self.mode, list(Mode), "--weighting.mode")
         for name in ("p_intv", "p_preintv"):
             value = getattr(self, name)
@@ -106,6 +114,15 @@ class ClassWeights:
             }
             for c in DataClass
         }
+
+
+def relabel(labels: FrameLabels, cfg: WeightingConfig) -> FrameLabels:
+    """The labels training weighs: PREINTV re-derived (``preintv_frames``), then ``as_robot`` applied."""
+    if cfg.preintv_frames is not None:
+        labels = labels.with_preintv(cfg.preintv_frames)
+    if cfg.as_robot:
+        labels = labels.as_robot([DataClass[name.upper()] for name in cfg.as_robot])
+    return labels
 
 
 def class_counts(classes: np.ndarray) -> np.ndarray:

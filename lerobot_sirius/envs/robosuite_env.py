@@ -127,11 +127,11 @@ def seeded_global_rngs(seed: int) -> Iterator[None]:
         np.random.set_state(np_state)
 
 
-def make_robosuite_env(task: str, horizon: int, cameras: tuple[str, ...], image_size: int, control_freq: int,
-                       offscreen: bool) -> Any:
+def make_robosuite_env(
+    task: str, horizon: int, cameras: tuple[str, ...], image_size: int, control_freq: int, offscreen: bool
+) -> Any:
     """Build the robosuite environment: Panda, default OSC_POSE arm controller, object observations."""
-    import robosuite
-    from robosuite.controllers import load_composite_controller_config
+    from lerobot_sirius.envs.robosuite_lib import load_composite_controller_config, robosuite
 
     logging.getLogger("robosuite_logs").setLevel(logging.ERROR)
     return robosuite.make(

@@ -17,9 +17,9 @@ import abc
 from dataclasses import dataclass, field
 
 import numpy as np
-import robosuite.utils.transform_utils as T
 
 from lerobot_sirius.envs.robosuite_env import ACTION_DIM, RobosuiteEnv
+from lerobot_sirius.envs.robosuite_lib import transform_utils as T
 from lerobot_sirius.experts.style import ExpertStyleConfig
 
 # OSC_POSE's default action scaling in robosuite: one unit of action moves 5 cm / 0.5 rad per step.
@@ -229,7 +229,7 @@ class ScriptedExpert(abc.ABC):
         recovery = self.config.recovery
         plan = self._back_off_plan
         if plan and plan[0] not in ("home", "lift") and self.elbow_margin(env) >= recovery.unfold_margin:
-            del plan[:plan.index("home")]  # unfolded: go home
+            del plan[: plan.index("home")]  # unfolded: go home
         if plan and plan[0] == "home" and not self._unfolded and self.outstretched(env):
             plan[:0] = self._unfold_plan()  # the way home stretched the arm: unfold it first (once)
             self._unfolded = True
@@ -247,8 +247,10 @@ class ScriptedExpert(abc.ABC):
             return action
         if move == "home":
             home = base + np.array(recovery.home)
-            if (np.linalg.norm(home - eef) < recovery.tolerance
-                    and abs(self.eef_yaw(env)) < recovery.heading_tolerance):
+            if (
+                np.linalg.norm(home - eef) < recovery.tolerance
+                and abs(self.eef_yaw(env)) < recovery.heading_tolerance
+            ):
                 plan.clear()
             return self.servo(env, home, 0.0, gripper)
         inward = np.zeros(3)
@@ -284,8 +286,9 @@ class ScriptedExpert(abc.ABC):
         env = env.unwrapped
         return self.stage(env) + 1.0 / (1.0 + self.distance_to_goal(env) / self.config.control.progress_scale)
 
-    def servo(self, env: RobosuiteEnv, target_pos: np.ndarray, target_yaw: float,
-              gripper: float) -> np.ndarray:
+    def servo(
+        self, env: RobosuiteEnv, target_pos: np.ndarray, target_yaw: float, gripper: float
+    ) -> np.ndarray:
         """Action moving the eef toward ``target_pos`` pointing down at heading ``target_yaw``."""
         control = self.config.control
         eef_pos = env.raw_obs["robot0_eef_pos"]

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import robosuite.utils.transform_utils as T
 
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+from lerobot_sirius.envs.robosuite_lib import transform_utils as T
 from lerobot_sirius.experts.base import (
     GRIPPER_CLOSE,
     GRIPPER_OPEN,

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import robosuite.utils.transform_utils as T
 
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
+from lerobot_sirius.envs.robosuite_lib import transform_utils as T
 from lerobot_sirius.experts.base import (
     GRIPPER_CLOSE,
     GRIPPER_OPEN,
@@ -137,8 +137,9 @@ class NutAssemblySquareExpert(ScriptedExpert):
         if eef[2] > handle_z + self.style.hover_height / 2 and not self.grasped(env):
             self._regrasp = self._held = False
             self.regrasps += 1
-        return self.servo(env, eef + np.array([0.0, 0.0, self.style.hover_height]), self.eef_yaw(env),
-                          GRIPPER_OPEN)
+        return self.servo(
+            env, eef + np.array([0.0, 0.0, self.style.hover_height]), self.eef_yaw(env), GRIPPER_OPEN
+        )
 
     def _clear_of_peg(self, env: RobosuiteEnv) -> np.ndarray | None:
         """The horizontal move, towards the robot's base, that takes the nut ``set_down_clearance`` from

@@ -266,7 +266,7 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
         s.robot.reset_episode(seed)
     s.teleop.reset_episode(seed)
     if s.policy is not None:
-        s.policy.reset()
+        s.policy.reset(seed)
     horizon, streak, intv, any_success = s.horizon(), 0, 0, False
     operator_active = False
     for t in range(horizon):

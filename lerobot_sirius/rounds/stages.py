@@ -25,7 +25,7 @@ from lerobot_sirius.data.importing import import_demonstrations, is_round_datase
 from lerobot_sirius.data.memory import MemoryConfig
 from lerobot_sirius.data.memory_store import update_memory
 from lerobot_sirius.data.round_dataset import load_info, read_episodes, read_labels
-from lerobot_sirius.data.weighting import compute_weights
+from lerobot_sirius.data.weighting import compute_weights, relabel
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.evaluation import evaluate, wilson_interval
 from lerobot_sirius.recording.config import RecordConfig, RecordDatasetConfig, StopConfig
@@ -219,7 +219,7 @@ def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: Run
         )
         shutil.rmtree(out, ignore_errors=True)
         plan = update_memory(sources, out, cfg.memory)
-        labels = read_labels(out)
+        labels = relabel(read_labels(out), cfg.weighting)
         weights = compute_weights(labels.trained_classes(), cfg.weighting)
         layout.finish(
             stage,

@@ -185,7 +185,9 @@ def kinematics_pipeline(cfg: KinematicsConfig, motors: list[str]):
     return RobotProcessorPipeline(
         steps=[
             EEReferenceAndDelta(
-                kinematics=kinematics, end_effector_step_sizes=steps, motor_names=motors,
+                kinematics=kinematics,
+                end_effector_step_sizes=steps,
+                motor_names=motors,
                 use_latched_reference=True,
             ),
             EEBoundsAndSafety(end_effector_bounds=bounds, max_ee_step_m=cfg.max_ee_step_m),

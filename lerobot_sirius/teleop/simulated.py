@@ -323,8 +323,9 @@ class SimulatedOperator(GatedTeleoperator):
             return
         start_pos, start_quat = watch.poses[0]
         moved = max(float(np.linalg.norm(pos - start_pos)) for pos, _ in watch.poses)
-        turned = max(2.0 * float(np.arccos(min(1.0, abs(float(np.dot(start_quat, quat))))))
-                     for _, quat in watch.poses)
+        turned = max(
+            2.0 * float(np.arccos(min(1.0, abs(float(np.dot(start_quat, quat)))))) for _, quat in watch.poses
+        )
         jammed = moved < config.stuck_motion and turned < config.stuck_turn
         if jammed or idle >= config.stuck_loop_frames:
             self._start_recovery(stage, "jammed" if jammed else "no_progress")
@@ -360,10 +361,20 @@ class SimulatedOperator(GatedTeleoperator):
         watch.peak_stage = stage
         self._log(HANDBACK, "cleared", stage)
 
-    def _log(self, kind: str, reason: str, stage: int, bottleneck: int | None = None,
-             hold: str | None = None) -> None:
+    def _log(
+        self, kind: str, reason: str, stage: int, bottleneck: int | None = None, hold: str | None = None
+    ) -> None:
         expert = self.expert
-        self._trace.events.append(OperatorEvent(
-            frame=self.watch.frame, kind=kind, reason=reason, stage=stage, stage_name=expert.stages[stage],
-            phase=expert.phase, time_left=self.time_left(), bottleneck=bottleneck, hold=hold,
-        ))
+        self._trace.events.append(
+            OperatorEvent(
+                frame=self.watch.frame,
+                kind=kind,
+                reason=reason,
+                stage=stage,
+                stage_name=expert.stages[stage],
+                phase=expert.phase,
+                time_left=self.time_left(),
+                bottleneck=bottleneck,
+                hold=hold,
+            )
+        )

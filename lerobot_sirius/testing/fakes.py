@@ -41,7 +41,6 @@ SO101_JOINTS: tuple[str, ...] = tuple(
 )
 
 
-
 class NoHardware:
     """What a device without hardware does for LeRobot's connection and calibration API: connecting
     flips a flag, there is nothing to calibrate or configure, and no feedback channel."""
@@ -115,7 +114,6 @@ class FakeFollower(NoHardware, Robot):
         return action
 
 
-
 @GatedTeleopConfig.register_subclass("scripted")
 @dataclass(kw_only=True)
 class ScriptedOperatorConfig(GatedTeleopConfig):
@@ -135,7 +133,6 @@ class ScriptedOperator(NoHardware, GatedTeleoperator):
         super().__init__(config)
         self.config = config
         self.frame = 0
-
 
     def get_action(self) -> dict[str, float]:
         return dict(zip(ACTION_NAMES, self.config.action, strict=True))
@@ -212,7 +209,6 @@ class FakeJointFollower(NoHardware, Robot):
         return action
 
 
-
 @TeleoperatorConfig.register_subclass("fake_leader")
 @dataclass
 class FakeLeaderConfig(TeleoperatorConfig):
@@ -252,7 +248,6 @@ class FakeLeader(NoHardware, Teleoperator):
         return dict(zip(self.config.joints, pose.tolist(), strict=True))
 
 
-
 @TeleoperatorConfig.register_subclass("fake_keys")
 @dataclass
 class FakeKeysConfig(TeleoperatorConfig):
@@ -281,7 +276,6 @@ class FakeKeys(NoHardware, Teleoperator):
         key = self.config.presses.get(self.frame)
         self.frame += 1
         return {} if key is None else {key: None}
-
 
 
 GatedFakeLeaderConfig = register_gated_leader("fake_leader")

@@ -17,9 +17,9 @@ from lerobot_sirius.viz.layout import CLASS_COLORS, TimelineLayout, class_runs, 
 TIMELINES_ENTITY = "timelines"
 
 
-def round_entity(round_index: int) -> str:
+def round_entity(round_index: int, entity: str = TIMELINES_ENTITY) -> str:
     """Entity path of one round's timeline boxes."""
-    return f"{TIMELINES_ENTITY}/round_{int(round_index):03d}"
+    return f"{entity}/round_{int(round_index):03d}"
 
 
 def annotation_context() -> rr.AnnotationContext:
@@ -27,25 +27,30 @@ def annotation_context() -> rr.AnnotationContext:
     return rr.AnnotationContext([(int(c), c.name, CLASS_COLORS[c]) for c in DataClass])
 
 
-def log_timelines(rec: rr.RecordingStream, labels: FrameLabels, layout: TimelineLayout) -> None:
-    """Log the timelines of every episode in ``labels``, grouped by round."""
+def log_timelines(
+    rec: rr.RecordingStream, labels: FrameLabels, layout: TimelineLayout, entity: str = TIMELINES_ENTITY
+) -> None:
+    """Log the timelines of every episode in ``labels``, grouped by round, under ``entity`` (a study
+    logs one run's timelines under each of several entities)."""
     episodes = EpisodeTable.from_labels(labels)
     rows = episode_rows(episodes, layout)
     runs = class_runs(labels)
     run_rows = np.array([rows[int(e)] for e in runs.episode_index], dtype=np.float64)
     margin = (1.0 - layout.bar_height) / 2
-    rec.log(TIMELINES_ENTITY, annotation_context(), static=True)
+    rec.log(entity, annotation_context(), static=True)
     for r in np.unique(runs.round):
         mask = runs.round == r
         mins = np.c_[runs.start[mask], run_rows[mask] + margin]
         sizes = np.c_[runs.length[mask], np.full(int(mask.sum()), layout.bar_height)]
         rec.log(
-            round_entity(r), rr.Boxes2D(mins=mins, sizes=sizes, class_ids=runs.data_class[mask]), static=True
+            round_entity(r, entity),
+            rr.Boxes2D(mins=mins, sizes=sizes, class_ids=runs.data_class[mask]),
+            static=True,
         )
         in_round = episodes.episode_index[episodes.round == r]
         anchors = np.c_[np.zeros(in_round.size), [rows[int(e)] + 0.5 for e in in_round]]
         rec.log(
-            f"{round_entity(r)}/episodes",
+            f"{round_entity(r, entity)}/episodes",
             rr.Points2D(anchors, labels=[f"round {r} ep {e}" for e in in_round], radii=0.0),
             static=True,
         )

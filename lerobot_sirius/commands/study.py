@@ -1,0 +1,74 @@
+"""``lerobot-sirius study --config_path=configs/study_cpu.yaml``: methods and ablations, one report.
+
+Rerunning the same command skips finished stages (docs/study.md). ``--only=<part or stage>`` runs one
+part or stage with the stages it needs, ``--dry_run`` lists the stages, ``--report_only`` reports on
+what has finished (also while it runs).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import draccus
+
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.plugins import register_lerobot_robots
+from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.run_lock import run_lock
+from lerobot_sirius.study.config import StudyConfig
+from lerobot_sirius.study.jobs import check_stage, stage_minutes
+from lerobot_sirius.study.plan import Stage, build_plan
+from lerobot_sirius.study.report import sensitivity, write_report
+from lerobot_sirius.study.scheduler import run_plan
+
+CONFIG_PATH_FLAG = "--config_path="
+
+
+def parse_args(argv: list[str]) -> StudyConfig:
+    """``StudyConfig`` from an optional ``--config_path`` YAML file and flags; the output is absolute
+    (the runs' markers hold paths)."""
+    register_lerobot_robots()
+    config_path = next(
+        (a.removeprefix(CONFIG_PATH_FLAG) for a in argv if a.startswith(CONFIG_PATH_FLAG)), None
+    )
+    args = [a for a in argv if not a.startswith(CONFIG_PATH_FLAG)]
+    if config_path is not None and not Path(config_path).is_file():
+        raise SiriusDataError(f"--config_path={config_path}: no such file")
+    cfg = draccus.parse(config_class=StudyConfig, config_path=config_path, args=args)
+    cfg.output_dir = Path(cfg.output_dir).resolve()
+    return cfg
+
+
+def banner(cfg: StudyConfig, plan: list[Stage]) -> str:
+    """What runs, where, for how long, and the smallest differences the design can detect."""
+    part = cfg.only or "methods and every ablation"
+    markers = RunLayout(cfg.output_dir)
+    todo = [stage for stage in plan if not markers.done(stage.name)]
+    return "\n".join([
+        f"lerobot-sirius study: {part} on {cfg.base.env.task}, seeds {cfg.seeds}, methods {cfg.methods}, "
+        f"{cfg.base.rounds} rounds",
+        f"  {len(plan)} stages, {cfg.jobs} at a time; output {cfg.output_dir} (rerun to resume)",
+        f"  expected run time of the {len(todo)} unfinished stages: about "
+        f"{sum(stage_minutes(cfg, s) for s in todo) / cfg.jobs / 60:.1f} h at --base.pace",
+        *(f"  {line}" for line in sensitivity(cfg)),
+    ])  # fmt: skip
+
+
+def main(argv: list[str]) -> int:
+    cfg = parse_args(argv)
+    plan = build_plan(cfg)
+    print(banner(cfg, plan), flush=True)
+    if cfg.dry_run:
+        for stage in plan:
+            check_stage(cfg, stage)
+            print(f"  {stage.describe()}")
+        return 0
+    failures = None
+    if not cfg.report_only:
+        with run_lock(cfg.output_dir):
+            failures = run_plan(cfg, plan)
+    report = write_report(cfg, " ".join(["lerobot-sirius study", *argv]))
+    print(f"\nreport: {report}")
+    if failures:
+        raise SiriusDataError(f"study: {failures}")
+    return 0

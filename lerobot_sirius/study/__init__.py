@@ -1,0 +1,1 @@
+"""``lerobot-sirius study``: the paper's comparisons and ablations over seeds, resumable, one report."""

@@ -1,0 +1,228 @@
+"""``lerobot-sirius study``: the tiny study end to end (killed and resumed), the report's numbers, the
+paper-sized study as a dry run, bad flags, and the statistics."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.dataframe as rdf
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+from lerobot_sirius.cli import main
+from lerobot_sirius.study.statistics import (
+    detectable_over_seeds,
+    detectable_pooled,
+    paired_difference,
+    t_interval,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "configs" / "study_tiny.yaml"
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
+
+
+def study_command(out: Path) -> list[str]:
+    return [sys.executable, "-m", "lerobot_sirius", "study", f"--config_path={TINY}", f"--output_dir={out}"]
+
+
+def study(out: Path, *flags: str, timeout: float = 900) -> subprocess.CompletedProcess:
+    command = [*study_command(out), *flags]
+    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=ENV)
+
+
+def kill_after_first_stage(out: Path, timeout: float = 300) -> Path:
+    """Start the study, SIGKILL its whole process tree once a stage has finished; returns that marker."""
+    command = study_command(out)
+    log = open(out.parent / "killed.log", "w")  # noqa: SIM115 (closed below)
+    proc = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=ENV, start_new_session=True)
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            markers = list((out / "stages").glob("*.json")) if (out / "stages").is_dir() else []
+            if markers:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+                return markers[0]
+            time.sleep(0.5)
+    finally:
+        log.close()
+    pytest.fail(f"no stage finished within {timeout} s: {(out.parent / 'killed.log').read_text()[-2000:]}")
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("study") / "tiny"
+    first = kill_after_first_stage(out)
+    before = first.read_text()
+    done = study(out)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    return out, first, before, done
+
+
+def test_tiny_study_resumes_after_a_kill_and_finishes(tiny_study):
+    out, first, before, done = tiny_study
+    assert first.read_text() == before  # the finished stage was not redone
+    summary = json.loads((out / "study.json").read_text())
+    assert (
+        summary["stages"]["finished"] == summary["stages"]["total"] == 19 and not summary["stages"]["missing"]
+    )
+    assert len(summary["config_sha256"]) == 64 and summary["config"]["seeds"] == [0, 1]
+    assert summary["measured_seed_sd"] >= 0 and "measured between-seed sd" in (out / "report.md").read_text()
+    assert "report: " in done.stdout and "detectable difference" in done.stdout
+    for name in (
+        "report.md",
+        "study.rrd",
+        "plots/success_per_round.png",
+        "plots/intervention_ratio.png",
+        "plots/memory_strategies.png",
+        "plots/p_intv.png",
+    ):
+        assert (out / name).is_file(), name
+
+
+def test_methods_share_the_warm_start_and_are_paired(tiny_study):
+    out = tiny_study[0]
+    methods = json.loads((out / "study.json").read_text())["methods"]
+    assert set(methods["per_method"]) == {"sirius", "iwr", "bc", "iql"}
+    for seed in (0, 1):
+        evals = {
+            m: json.loads((out / "runs" / f"{m}_seed_{seed}" / "eval" / "policy_001.json").read_text())
+            for m in ("sirius", "iwr", "bc", "iql")
+        }
+        outcomes = {m: e["report"][0]["episodes"] for m, e in evals.items()}
+        # Sirius, IWR and BC-RNN deploy/learn from the same pi_1, IQL has its own; all on the same states
+        assert outcomes["sirius"] == outcomes["iwr"] == outcomes["bc"]
+        assert [e["seed"] for e in outcomes["iql"]] == [e["seed"] for e in outcomes["sirius"]]
+        iql = out / "runs" / f"iql_seed_{seed}" / "policies" / "policy_002" / "checkpoints" / "last"
+        assert json.loads((iql / "pretrained_model" / "config.json").read_text())["type"] == "iql"
+        # the same pi_1 deployed on the same seeds records the same first round for Sirius and IWR
+        rounds = [out / "runs" / f"{m}_seed_{seed}" / "rounds" / "round_001" for m in ("sirius", "iwr")]
+        actions = [
+            LeRobotDataset(f"local/{m}", root=r).hf_dataset.with_format("numpy")["action"]
+            for m, r in zip(("sirius", "iwr"), rounds, strict=True)
+        ]
+        np.testing.assert_array_equal(np.asarray(actions[0]), np.asarray(actions[1]))
+        # BC-RNN and IQL learn from Sirius's rounds; IWR deploys its own
+        bc_info = json.loads((out / "runs" / f"bc_seed_{seed}" / "results.json").read_text())
+        assert bc_info["data_from"] == str(out / "runs" / f"sirius_seed_{seed}")
+    seeds = [0, 1]
+    sirius = methods["per_method"]["sirius"]["success"]
+    assert [e["round"] for e in sirius] == [0, 1] and all(list(e["per_seed"]) == ["0", "1"] for e in sirius)
+    pairs = methods["paired"]["sirius-iql"][1]
+    assert pairs["pooled"]["n"] == 2 * 3 and pairs["seeds"] == seeds
+    for entry in methods["per_method"]["iwr"]["intervention_ratio"][1:]:
+        assert 0 <= entry["low"] <= entry["mean"] <= entry["high"] <= 1
+
+
+def test_ablations_vary_one_setting_each(tiny_study):
+    out = tiny_study[0]
+    ablations = json.loads((out / "study.json").read_text())["ablations"]
+    memory = {v["variant"]: v for v in ablations["memory"]["variants"]}
+    assert set(memory) == {"memory_base", "memory_lfi_50pct", "memory_fifo_50pct"}
+    assert memory["memory_base"]["memory"]["capacity"] is None
+    demos, deployed = 3, 2  # the tiny config: 3 demos, one round of 2 kept episodes
+    assert memory["memory_lfi_50pct"]["memory"]["capacity"] == demos + round(0.5 * deployed)
+    assert [c["step"] for c in memory["memory_lfi_50pct"]["curve"]] == [10, 20]  # every checkpoint evaluated
+    assert "paired_vs_reference" in memory["memory_fifo_50pct"]
+    p_intv = sorted(v["weighting"]["p_intv"] for v in ablations["p_intv"]["variants"])
+    shares = json.loads((out / "runs" / "sirius_seed_0" / "stages" / "memory_round_001.json").read_text())
+    shares = shares["class_shares"]
+    assert p_intv == pytest.approx([shares["intv"], 1 - shares["demo"]])
+    removed = ablations["classes"]["variants"][0]
+    assert removed["variant"] == "classes_no_intv" and removed["weighting"]["as_robot"] == ["intv"]
+    assert removed["class_weights"]["intv"] == 0
+    assert {v["weighting"]["mode"] for v in ablations["modes"]["variants"]} == {"sampler", "loss"}
+    (reaction,) = ablations["reaction"]
+    assert reaction["reaction_frames"] == 5 and [r["round"] for r in reaction["rounds"]] == [0, 1]
+    report = (out / "report.md").read_text()
+    for heading in (
+        "## Methods over rounds",
+        "### Paired differences",
+        "### Workload",
+        "### memory",
+        "### p_intv",
+        "### classes",
+        "### modes",
+        "### reaction delay",
+    ):
+        assert heading in report
+    recording = rdf.load_recording(out / "study.rrd")
+    paths = {str(c.entity_path) for c in recording.schema().component_columns()}
+    assert any(p.startswith("/timelines/sirius/seed_0") for p in paths)
+    assert any(p.startswith("/timelines/reaction_5") for p in paths)
+
+
+def test_report_only_and_dry_run_run_nothing(tiny_study, tmp_path):
+    out = tiny_study[0]
+    before = json.loads((out / "study.json").read_text())
+    again = study(out, "--report_only", "--jobs=1")
+    assert again.returncode == 0, again.stderr[-2000:]
+    after = json.loads((out / "study.json").read_text())
+    assert after["config_sha256"] == before["config_sha256"]  # --jobs does not change what is computed
+    assert after["methods"] == before["methods"]
+    dry = study(tmp_path / "dry", "--dry_run", "--only=memory")
+    assert dry.returncode == 0 and "memory_lfi_50pct" in dry.stdout and "iwr_seed_0" not in dry.stdout
+    assert "sirius_seed_0" in dry.stdout and not (tmp_path / "dry").exists()
+    several = study(tmp_path / "dry", "--dry_run", "--only=p_intv,modes")
+    assert "p_intv_step_1" in several.stdout and "modes_loss" in several.stdout
+    assert "memory_base" not in several.stdout and "classes_no_intv" not in several.stdout
+    one = study(tmp_path / "dry", "--dry_run", "--only=bc_seed_1")  # a stage: with what it needs
+    ran = [line.split(":")[0].strip() for line in one.stdout.splitlines() if "_seed_" in line.split(":")[0]]
+    assert set(ran) == {"warm_start_seed_1", "sirius_seed_1", "bc_seed_1"}, one.stdout
+
+
+def test_paper_sized_study_builds_every_stage(capsys):
+    code = main(
+        [
+            "study",
+            f"--config_path={REPO / 'configs' / 'study_paper.yaml'}",
+            "--output_dir=/nonexistent/x",
+            "--dry_run",
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0
+    assert (
+        "39 stages" in out and "memory_uniform_30pct" in out and "reaction_40" in out and "iql_seed_2" in out
+    )
+
+
+@pytest.mark.parametrize(
+    ("flag", "message"),
+    [
+        ("--only=everything", "--only"),
+        ("--methods=[iwr]", "must include sirius"),
+        ("--ablations.seed=7", "--ablations.seed"),
+        ("--ablations.classes=[robot]", "--ablations.classes"),
+        ("--jobs=0", "--jobs"),
+    ],
+)
+def test_bad_flags_give_one_line(flag, message, capsys, tmp_path):
+    code = main(["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--dry_run", flag])
+    err = capsys.readouterr().err
+    assert code == 1 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_intervals_are_clipped_and_paired_by_state():
+    estimate = t_interval([0.0, 0.02, 0.04])
+    assert estimate.low == 0.0 and estimate.high < 1 and estimate.mean == pytest.approx(0.02)
+    assert t_interval([0.5]).low is None and t_interval([]).mean is None
+    a = {1: True, 2: True, 3: False, 4: True}
+    b = {2: False, 3: False, 4: True, 5: True}
+    diff = paired_difference(a, b)
+    assert diff.n == 3 and diff.mean == pytest.approx(1 / 3) and -1 <= diff.low <= diff.high <= 1
+    # more trials or seeds detect smaller differences; the numbers follow the normal / t formulas
+    assert detectable_pooled(0.25, 150, 0.8) == pytest.approx(
+        2.8016 * math.sqrt(2 * 0.25 * 0.75 / 150), rel=1e-3
+    )
+    assert detectable_pooled(0.25, 600, 0.8) < detectable_pooled(0.25, 150, 0.8)
+    assert detectable_over_seeds(0.06, 1, 0.8) is None
+    assert detectable_over_seeds(0.06, 5, 0.8) < detectable_over_seeds(0.06, 3, 0.8)
+    assert np.isfinite(detectable_over_seeds(0.06, 3, 0.8))
