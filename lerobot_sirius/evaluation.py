@@ -9,9 +9,11 @@ policy itself is loaded by :mod:`lerobot_sirius.policy_loading`, with LeRobot's 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -138,6 +140,20 @@ def _init_pool_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> No
     _init_worker(env_cfg, policy)
 
 
+@contextlib.contextmanager
+def local_worker(
+    env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs
+) -> Iterator[Callable[[int], EpisodeResult]]:
+    """This process as an evaluation worker: environment and actor built once and closed at the end;
+    yields :func:`run_episode` (one worker needs no pool, and benchmarks time the same loop)."""
+    _init_worker(env_cfg, policy)
+    try:
+        yield run_episode
+    finally:
+        _WORKER.pop("env").close()
+        _WORKER.clear()
+
+
 def run_episode(seed: int) -> EpisodeResult:
     """One episode in this worker's environment, until success or the horizon."""
     env, actor = _WORKER["env"], _WORKER["actor"]
@@ -193,12 +209,8 @@ def run_eval(cfg: EvalCommandConfig, progress: bool = True) -> dict:
     start = time.perf_counter()
     bar = {"total": len(seeds), "desc": "eval episodes", "disable": not progress}
     if workers == 1:  # in this process: no worker start-up cost
-        _init_worker(cfg.env, cfg.policy)
-        try:
-            results = list(tqdm(map(run_episode, seeds), **bar))
-        finally:
-            _WORKER.pop("env").close()
-            _WORKER.clear()
+        with local_worker(cfg.env, cfg.policy) as episode:
+            results = list(tqdm(map(episode, seeds), **bar))
     else:
         context = multiprocessing.get_context("spawn")  # OpenGL and torch state must not be forked
         pool = context.Pool(workers, _init_pool_worker, (cfg.env, cfg.policy))

@@ -32,9 +32,9 @@ import numpy as np
 import torch
 from lerobot.utils.control_utils import prepare_observation_for_inference
 
-from lerobot_sirius import evaluation
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv, lerobot_observation
+from lerobot_sirius.evaluation import EvalPolicyArgs, local_worker
 from lerobot_sirius.formatting import format_table
 from lerobot_sirius.policy_loading import LoadedPolicy
 
@@ -42,15 +42,11 @@ from lerobot_sirius.policy_loading import LoadedPolicy
 def eval_loop(path: Path, task: str, horizon: int, seeds: list[int]) -> dict:
     """ms per step of the evaluation's own episode loop, in this process."""
     env = RobosuiteEnvConfig(task=task, episode_length=horizon)
-    evaluation._init_worker(env, evaluation.EvalPolicyArgs(path=path, device="cpu"))
-    try:
+    with local_worker(env, EvalPolicyArgs(path=path, device="cpu")) as episode:
         start, steps = time.perf_counter(), 0
         for seed in seeds:
-            steps += evaluation.run_episode(seed).length
+            steps += episode(seed).length
         return {"steps": steps, "ms_per_step": 1000 * (time.perf_counter() - start) / steps}
-    finally:
-        evaluation._WORKER.pop("env").close()
-        evaluation._WORKER.clear()
 
 
 def floor_loop(path: Path, task: str, horizon: int, seeds: list[int]) -> dict:

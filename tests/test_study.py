@@ -4,6 +4,7 @@ paper-sized study as a dry run, bad flags, and the statistics."""
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -176,6 +177,43 @@ def test_report_only_and_dry_run_run_nothing(tiny_study, tmp_path):
     one = study(tmp_path / "dry", "--dry_run", "--only=bc_seed_1")  # a stage: with what it needs
     ran = [line.split(":")[0].strip() for line in one.stdout.splitlines() if "_seed_" in line.split(":")[0]]
     assert set(ran) == {"warm_start_seed_1", "sirius_seed_1", "bc_seed_1"}, one.stdout
+
+
+def test_an_archive_carries_the_results_over_sittings(tiny_study, tmp_path):
+    out, archive = tiny_study[0], tmp_path / "archive"
+    exported = study(out, "--report_only", f"--archive={archive}")
+    assert exported.returncode == 0 and "archived 19 stage(s)" in exported.stdout, exported.stderr[-2000:]
+    files = [p for p in archive.rglob("*") if p.is_file()]
+    assert not [p for p in files if p.suffix in (".parquet", ".safetensors", ".mp4")]
+    assert sum(p.stat().st_size for p in files) < 2_000_000
+    # A later sitting with an empty output folder reports the same numbers and runs nothing.
+    later = tmp_path / "later"
+    report = study(later, "--report_only", f"--archive={archive}")
+    assert report.returncode == 0, report.stderr[-2000:]
+    before, after = (json.loads((d / "study.json").read_text()) for d in (out, later))
+    assert after["methods"] == before["methods"] and after["ablations"] == before["ablations"]
+    assert after["stages"]["finished"] == 19 and len(after["stages"]["from_archive"]) == 19
+    recording = rdf.load_recording(later / "study.rrd")
+    assert any(
+        str(c.entity_path).startswith("/timelines/iwr/seed_1") for c in recording.schema().component_columns()
+    )
+    # A stage the archive lacks runs, with the archived stages whose data it needs; the rest do not.
+    index = json.loads((archive / "archive.json").read_text())
+    del index["stages"]["memory_fifo_50pct"]
+    (archive / "archive.json").write_text(json.dumps(index))
+    dry = study(tmp_path / "next", "--dry_run", f"--archive={archive}")
+    stages = dict(
+        re.findall(r"^  (\w+): (?:warm_start|method|variant|reaction) .*?(\[archived\])?$", dry.stdout, re.M)
+    )
+    assert {name for name, status in stages.items() if not status} == {
+        "warm_start_seed_0", "sirius_seed_0", "memory_fifo_50pct"
+    }, dry.stdout  # fmt: skip
+    assert len(stages) == 19 and "16 of them archived" in dry.stdout
+    # The results of another config are refused, in one line.
+    other = study(tmp_path / "next", "--dry_run", f"--archive={archive}", "--base.train.steps=21")
+    assert (
+        other.returncode == 1 and "--archive" in other.stderr and len(other.stderr.strip().splitlines()) == 1
+    )
 
 
 def test_paper_sized_study_builds_every_stage(capsys):

@@ -2,7 +2,7 @@
 
 Rerunning the same command skips finished stages (docs/study.md). ``--only=<part or stage>`` runs one
 part or stage with the stages it needs, ``--dry_run`` lists the stages, ``--report_only`` reports on
-what has finished (also while it runs).
+what has finished (also while it runs), ``--archive=DIR`` carries the results over sittings.
 """
 
 from __future__ import annotations
@@ -15,10 +15,11 @@ from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.plugins import register_lerobot_robots
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.run_lock import run_lock
+from lerobot_sirius.study.archive import archived, export_stages, stages_to_run
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import check_stage, stage_minutes
 from lerobot_sirius.study.plan import Stage, build_plan
-from lerobot_sirius.study.report import sensitivity, write_report
+from lerobot_sirius.study.report import commit, config_identity, sensitivity, write_report
 from lerobot_sirius.study.scheduler import run_plan
 
 CONFIG_PATH_FLAG = "--config_path="
@@ -36,19 +37,21 @@ def parse_args(argv: list[str]) -> StudyConfig:
         raise SiriusDataError(f"--config_path={config_path}: no such file")
     cfg = draccus.parse(config_class=StudyConfig, config_path=config_path, args=args)
     cfg.output_dir = Path(cfg.output_dir).resolve()
+    if cfg.archive is not None:
+        cfg.archive = Path(cfg.archive).resolve()
     return cfg
 
 
-def banner(cfg: StudyConfig, plan: list[Stage]) -> str:
+def banner(cfg: StudyConfig, plan: list[Stage], todo: list[Stage], in_archive: set[str]) -> str:
     """What runs, where, for how long, and the smallest differences the design can detect."""
     part = cfg.only or "methods and every ablation"
-    markers = RunLayout(cfg.output_dir)
-    todo = [stage for stage in plan if not markers.done(stage.name)]
+    kept = [stage.name for stage in plan if stage.name in in_archive and stage not in todo]
     return "\n".join([
         f"lerobot-sirius study: {part} on {cfg.base.env.task}, seeds {cfg.seeds}, methods {cfg.methods}, "
         f"{cfg.base.rounds} rounds",
         f"  {len(plan)} stages, {cfg.jobs} at a time; output {cfg.output_dir} (rerun to resume)",
-        f"  expected run time of the {len(todo)} unfinished stages: about "
+        *([f"  {len(kept)} of them archived in {cfg.archive} (not run again)"] if kept else []),
+        f"  expected run time of the {len(todo)} stages to run: about "
         f"{sum(stage_minutes(cfg, s) for s in todo) / cfg.jobs / 60:.1f} h at --base.pace",
         *(f"  {line}" for line in sensitivity(cfg)),
     ])  # fmt: skip
@@ -57,16 +60,24 @@ def banner(cfg: StudyConfig, plan: list[Stage]) -> str:
 def main(argv: list[str]) -> int:
     cfg = parse_args(argv)
     plan = build_plan(cfg)
-    print(banner(cfg, plan), flush=True)
+    digest = config_identity(cfg)[1]
+    in_archive = archived(cfg.archive, digest)
+    markers = RunLayout(cfg.output_dir)
+    todo = stages_to_run(plan, {s.name for s in plan if markers.done(s.name)}, in_archive)
+    print(banner(cfg, plan, todo, in_archive), flush=True)
     if cfg.dry_run:
         for stage in plan:
             check_stage(cfg, stage)
-            print(f"  {stage.describe()}")
+            status = "" if stage in todo else " [archived]" if stage.name in in_archive else " [done]"
+            print(f"  {stage.describe()}{status}")
         return 0
     failures = None
     if not cfg.report_only:
         with run_lock(cfg.output_dir):
-            failures = run_plan(cfg, plan)
+            failures = run_plan(cfg, todo)
+    if cfg.archive is not None:
+        added = export_stages(cfg, digest, commit())
+        print(f"archived {len(added)} stage(s) in {cfg.archive}" + (f": {', '.join(added)}" if added else ""))
     report = write_report(cfg, " ".join(["lerobot-sirius study", *argv]))
     print(f"\nreport: {report}")
     if failures:

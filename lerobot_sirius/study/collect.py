@@ -1,5 +1,6 @@
 """Read what a study's finished stages produced: per-round rows and per-trial outcomes of every run,
-and the variants' results (the report computes every statistic from these)."""
+and the variants' results (the report computes every statistic from these), from the output folder
+or the archive of earlier sittings."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.study.archive import archived
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.plan import Kind, Stage, StudyLayout, build_plan
 
@@ -39,37 +41,46 @@ def read_run(name: str, root: Path) -> RunResult:
     return RunResult(name, root, rows, outcomes)
 
 
-def finished_stages(cfg: StudyConfig) -> list[Stage]:
-    """The finished stages of the whole study (whatever ``--only`` selects this time)."""
-    markers = RunLayout(cfg.output_dir)
-    return [stage for stage in build_plan(dataclasses.replace(cfg, only=None)) if markers.done(stage.name)]
+def finished_stages(cfg: StudyConfig, digest: str) -> dict[str, tuple[Stage, Path]]:
+    """The finished stages of the whole study (whatever ``--only`` selects this time), each with the
+    folder that holds its results: the output folder or, for a stage finished in an earlier sitting,
+    the archive (``--archive``)."""
+    plan = build_plan(dataclasses.replace(cfg, only=None))
+    in_archive = archived(cfg.archive, digest)
+    found = {}
+    for stage in plan:
+        if RunLayout(cfg.output_dir).done(stage.name):
+            found[stage.name] = (stage, cfg.output_dir)
+        elif stage.name in in_archive:
+            found[stage.name] = (stage, cfg.archive)
+    return found
 
 
-def method_runs(cfg: StudyConfig) -> dict[str, dict[int, RunResult]]:
+def _runs(finished: dict[str, tuple[Stage, Path]], kind: Kind) -> list[tuple[Stage, RunResult]]:
+    return [
+        (stage, read_run(name, StudyLayout(root).run(name)))
+        for name, (stage, root) in finished.items()
+        if stage.kind is kind
+    ]
+
+
+def method_runs(finished: dict[str, tuple[Stage, Path]]) -> dict[str, dict[int, RunResult]]:
     """Finished method runs: method -> seed -> run."""
-    layout, runs = StudyLayout(cfg.output_dir), {}
-    for stage in finished_stages(cfg):
-        if stage.kind is Kind.METHOD:
-            run = read_run(stage.name, layout.run(stage.name))
-            runs.setdefault(stage.params["method"], {})[stage.params["seed"]] = run
+    runs: dict[str, dict[int, RunResult]] = {}
+    for stage, run in _runs(finished, Kind.METHOD):
+        runs.setdefault(stage.params["method"], {})[stage.params["seed"]] = run
     return runs
 
 
-def reaction_runs(cfg: StudyConfig) -> dict[int, RunResult]:
+def reaction_runs(finished: dict[str, tuple[Stage, Path]]) -> dict[int, RunResult]:
     """Finished reaction-delay runs: delay in frames -> run."""
-    layout = StudyLayout(cfg.output_dir)
-    return {
-        stage.params["frames"]: read_run(stage.name, layout.run(stage.name))
-        for stage in finished_stages(cfg)
-        if stage.kind is Kind.REACTION
-    }
+    return {stage.params["frames"]: run for stage, run in _runs(finished, Kind.REACTION)}
 
 
-def variant_results(cfg: StudyConfig) -> dict[str, tuple[Stage, dict]]:
+def variant_results(finished: dict[str, tuple[Stage, Path]]) -> dict[str, tuple[Stage, dict]]:
     """Finished ablation variants: name -> (stage, what its marker recorded)."""
-    markers = RunLayout(cfg.output_dir)
     return {
-        stage.name: (stage, markers.info(stage.name))
-        for stage in finished_stages(cfg)
+        name: (stage, RunLayout(root).info(name))
+        for name, (stage, root) in finished.items()
         if stage.kind is Kind.VARIANT
     }

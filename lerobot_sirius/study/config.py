@@ -138,6 +138,9 @@ class StudyConfig:
     dry_run: bool = False
     # Write the report from what has finished so far (no lock: works next to a running study).
     report_only: bool = False
+    # Results archive of earlier sittings (study/archive.py): its stages count as finished, and this
+    # sitting's finished stages are added to it. None: the output folder alone.
+    archive: Path | None = None
 
     def __post_init__(self) -> None:
         for name in self.methods:

@@ -20,10 +20,10 @@ import numpy as np
 import rerun as rr
 from matplotlib.figure import Figure
 
-from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.formatting import fmt
 from lerobot_sirius.rounds.config import Method
-from lerobot_sirius.rounds.layout import RunLayout, write_atomic
+from lerobot_sirius.rounds.layout import write_atomic
+from lerobot_sirius.study.archive import last_memory_labels
 from lerobot_sirius.study.collect import (
     Outcomes,
     RunResult,
@@ -33,7 +33,7 @@ from lerobot_sirius.study.collect import (
     variant_results,
 )
 from lerobot_sirius.study.config import Part, StudyConfig
-from lerobot_sirius.study.plan import StudyLayout, build_plan
+from lerobot_sirius.study.plan import Stage, StudyLayout, build_plan
 from lerobot_sirius.study.statistics import (
     DIFFERENCE,
     NON_NEGATIVE,
@@ -47,8 +47,11 @@ from lerobot_sirius.study.statistics import (
 from lerobot_sirius.viz.layout import TimelineLayout
 from lerobot_sirius.viz.timelines import log_timelines
 
-# Flags that change how a study runs, not what it computes: left out of the config's hash.
-RUN_CONTROLS = ("jobs", "only", "dry_run", "report_only")
+# Settings that change how or where a study runs, not what it computes: left out of the config's
+# hash (``base.pace`` only feeds the banner's run-time estimate).
+RUN_CONTROLS = (
+    "jobs", "only", "dry_run", "report_only", "archive", "output_dir", "base.output_dir", "base.pace"
+)  # fmt: skip
 WORKLOAD = ("intervention_ratio", "intervention_frequency", "mean_intervention_length")
 # The range each reported quantity lies in (its intervals are clipped to it).
 BOUNDS = {
@@ -102,7 +105,13 @@ def measured_seed_sd(runs: dict[str, dict[int, RunResult]]) -> float | None:
 def config_identity(cfg: StudyConfig) -> tuple[dict, str]:
     """The config as JSON, and the sha256 of everything in it but ``RUN_CONTROLS``."""
     encoded = json.loads(json.dumps(draccus.encode(cfg), default=str))
-    kept = {k: v for k, v in encoded.items() if k not in RUN_CONTROLS}
+    kept = json.loads(json.dumps(encoded))
+    for dotted in RUN_CONTROLS:
+        *parents, key = dotted.split(".")
+        group = kept
+        for name in parents:
+            group = group.get(name, {})
+        group.pop(key, None)
     digest = hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
     return encoded, digest
 
@@ -188,8 +197,8 @@ def variant_row(name: str, info: dict, reference: tuple[str, Outcomes] | None) -
     return row
 
 
-def ablations_summary(cfg: StudyConfig) -> dict:
-    variants = variant_results(cfg)
+def ablations_summary(cfg: StudyConfig, finished: dict[str, tuple[Stage, Path]]) -> dict:
+    variants = variant_results(finished)
     outcomes = {
         name: {int(e["seed"]): bool(e["success"]) for e in info["final"]["episodes"]}
         for name, (_, info) in variants.items()
@@ -205,7 +214,7 @@ def ablations_summary(cfg: StudyConfig) -> dict:
         ref = references[stage.part]
         reference = (ref, outcomes[ref]) if ref in outcomes else None
         out[stage.part.value]["variants"].append(variant_row(name, info, reference))
-    reactions = reaction_runs(cfg)
+    reactions = reaction_runs(finished)
     out[Part.REACTION.value] = [
         {
             "reaction_frames": frames,
@@ -364,7 +373,13 @@ def markdown(summary: dict) -> str:
         f"Machine: {summary['machine']}  ",
         f"Commit: {summary['commit']}, config sha256 {summary['config_sha256'][:16]}  ",
         f"Stages finished: {s['finished']} of {s['total']}"
-        + (f" (missing: {', '.join(s['missing'])})" if s["missing"] else ""),
+        + (f" (missing: {', '.join(s['missing'])})" if s["missing"] else "")
+        + "  ",
+        *(
+            [f"From the archive {s['archive']} (earlier sittings): {', '.join(s['from_archive'])}"]
+            if s["from_archive"]
+            else []
+        ),
         "",
         *summary["sensitivity_lines"],
         f"  measured between-seed sd of success so far: {fmt(summary['measured_seed_sd'], 3)} "
@@ -476,9 +491,7 @@ def write_recording(
     ]
     deployed += [(f"reaction_{frames}", run) for frames, run in sorted(reactions.items())]
     for entity, run in deployed:
-        last = RunLayout(run.root).memory(len(run.rows) - 1)
-        labels = read_labels(last)
-        log_timelines(rec, labels.select(labels.round > 0), TimelineLayout(), entity=f"timelines/{entity}")
+        log_timelines(rec, last_memory_labels(run.root), TimelineLayout(), entity=f"timelines/{entity}")
     for method, by_seed in runs.items():
         for seed, run in by_seed.items():
             for row in run.rows:
@@ -497,8 +510,9 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
     layout = StudyLayout(cfg.output_dir)
     encoded, digest = config_identity(cfg)
     every = build_plan(dataclasses.replace(cfg, only=None))
-    done = {stage.name for stage in finished_stages(cfg)}
-    runs, reactions = method_runs(cfg), reaction_runs(cfg)
+    finished = finished_stages(cfg, digest)
+    done = set(finished)
+    runs, reactions = method_runs(finished), reaction_runs(finished)
     summary = {
         "output_dir": str(cfg.output_dir),
         "command": command,
@@ -510,12 +524,14 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
             "finished": len(done),
             "total": len(every),
             "missing": [stage.name for stage in every if stage.name not in done],
+            "from_archive": sorted(name for name, (_, root) in finished.items() if root != cfg.output_dir),
+            "archive": None if cfg.archive is None else str(cfg.archive),
         },
         "sensitivity": sensitivity_numbers(cfg),
         "sensitivity_lines": sensitivity(cfg),
         "measured_seed_sd": measured_seed_sd(runs),
         "methods": methods_summary(runs),
-        "ablations": ablations_summary(cfg),
+        "ablations": ablations_summary(cfg, finished),
     }
     summary["plots"] = [str(p) for p in write_plots(summary, layout.plots)]
     if any(runs.values()) or reactions:

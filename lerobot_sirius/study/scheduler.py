@@ -50,16 +50,16 @@ def _worker(cfg: StudyConfig, stage: Stage) -> None:
     print(f"=== finished in {time.perf_counter() - start:.0f} s", flush=True)
 
 
-def run_plan(cfg: StudyConfig, plan: list[Stage]) -> str | None:
-    """Run every unfinished stage of ``plan`` once its dependencies have finished; returns what failed
-    (None when every stage finished)."""
+def run_plan(cfg: StudyConfig, todo: list[Stage]) -> str | None:
+    """Run every stage of ``todo`` once its dependencies have finished; returns what failed (None when
+    every stage finished)."""
     markers, layout = RunLayout(cfg.output_dir), StudyLayout(cfg.output_dir)
-    pending = [stage for stage in plan if not markers.done(stage.name)]
+    pending = list(todo)
     context = multiprocessing.get_context("spawn")
     running: dict = {}
     failed: list[str] = []
     skipped: list[str] = []
-    bar = tqdm(total=len(plan), initial=len(plan) - len(pending), desc="study stages", unit="stage")
+    bar = tqdm(total=len(todo), desc="study stages", unit="stage")
     try:
         while pending or running:
             for stage in [s for s in pending if set(s.deps) & set(failed + skipped)]:
