@@ -9,6 +9,11 @@ jobs: 2
 base:
   rounds: 3
   protocol: rounds
+  # What one stage gets with two stages side by side on the 2 cores (measured in the second sitting:
+  # warm start 15 min, Sirius or IWR 48 min); only the banner's run-time estimate uses it.
+  pace:
+    env_steps_per_s: 23
+    train_steps_per_s: 10
   env:
     task: NutAssemblySquare
     episode_length: 400

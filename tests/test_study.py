@@ -216,6 +216,15 @@ def test_an_archive_carries_the_results_over_sittings(tiny_study, tmp_path):
     )
 
 
+def test_cpu_study_builds_every_stage_and_states_its_cost(capsys):
+    config = REPO / "configs" / "study_cpu.yaml"
+    code = main(["study", f"--config_path={config}", "--output_dir=/nonexistent/x", "--dry_run"])
+    out = capsys.readouterr().out
+    hours = float(re.search(r"expected run time of the 39 stages to run: about ([\d.]+) h", out).group(1))
+    assert code == 0 and "39 stages" in out and 5 <= hours <= 9, out  # docs/results.md: about 7 h measured
+    assert "methods: 0.14 on 150 paired trials, 0.26 over 3 seeds" in out
+
+
 def test_paper_sized_study_builds_every_stage(capsys):
     code = main(
         [
