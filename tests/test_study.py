@@ -17,6 +17,7 @@ import rerun.dataframe as rdf
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.cli import main
+from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.study.statistics import (
     detectable_over_seeds,
     detectable_pooled,
@@ -214,6 +215,38 @@ def test_an_archive_carries_the_results_over_sittings(tiny_study, tmp_path):
     assert (
         other.returncode == 1 and "--archive" in other.stderr and len(other.stderr.strip().splitlines()) == 1
     )
+
+
+def test_an_archive_carries_the_data_a_later_sitting_needs(tiny_study, tmp_path):
+    archive = tmp_path / "archive"
+    first = study(tmp_path / "first", "--only=sirius_seed_0", f"--archive={archive}")
+    assert first.returncode == 0, first.stderr[-2000:]
+    data = archive / "data"
+    assert sorted(p.name for p in data.iterdir()) == ["sirius_seed_0", "warm_start_seed_0"]
+    assert list((data / "warm_start_seed_0").rglob("model.safetensors"))  # pi_1, for the reaction runs
+    assert not list(data.rglob("training_state")) and not (data / "sirius_seed_0" / "policies").exists()
+    assert list((data / "sirius_seed_0" / "rounds").rglob("*.parquet")) and not list(data.glob("*/memory"))
+    # The next sitting, in a new output folder, restores that data instead of rerunning its stages.
+    later = tmp_path / "later"
+    second = study(later, "--only=reaction_5,memory_lfi_50pct", f"--archive={archive}")
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "data restored from the archive: sirius_seed_0, warm_start_seed_0" in second.stdout
+    assert sorted(p.stem for p in (later / "logs").iterdir()) == ["memory_lfi_50pct", "reaction_5"]
+    marker = json.loads((later / "stages" / "memory_lfi_50pct.json").read_text())
+    assert marker["data"].startswith(str(later / "runs" / "sirius_seed_0" / "memory"))
+    # The memories rebuilt from the carried rounds keep the frames the first sitting's memories kept.
+    for run, r in (("warm_start_seed_0", 0), ("sirius_seed_0", 0), ("sirius_seed_0", 1)):
+        memory = Path("runs") / run / "memory" / f"round_{r:03d}"
+        before, after = (read_labels(root / memory) for root in (tmp_path / "first", later))
+        for column in ("index", "episode_index", "data_class", "round"):
+            assert np.array_equal(getattr(before, column), getattr(after, column)), (run, r, column)
+    index = json.loads((archive / "archive.json").read_text())
+    assert {"reaction_5", "memory_lfi_50pct"} <= set(index["stages"])
+    # Once every stage that needs the data is archived, the archive drops it.
+    full = study(tiny_study[0], "--report_only", f"--archive={archive}")
+    assert full.returncode == 0, full.stderr[-2000:]
+    assert not [p for p in archive.rglob("*") if p.is_file() and p.suffix in (".parquet", ".safetensors")]
+    assert "data_from" not in json.dumps(json.loads((archive / "archive.json").read_text()))
 
 
 def test_cpu_study_builds_every_stage_and_states_its_cost(capsys):

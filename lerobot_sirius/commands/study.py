@@ -15,7 +15,14 @@ from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.plugins import register_lerobot_robots
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.run_lock import run_lock
-from lerobot_sirius.study.archive import archived, export_stages, stages_to_run
+from lerobot_sirius.study.archive import (
+    archived,
+    carried,
+    export_stages,
+    restore_stages,
+    stages_to_run,
+    to_restore,
+)
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import check_stage, stage_minutes
 from lerobot_sirius.study.plan import Stage, build_plan
@@ -42,7 +49,9 @@ def parse_args(argv: list[str]) -> StudyConfig:
     return cfg
 
 
-def banner(cfg: StudyConfig, plan: list[Stage], todo: list[Stage], in_archive: set[str]) -> str:
+def banner(
+    cfg: StudyConfig, plan: list[Stage], todo: list[Stage], in_archive: set[str], restore: list[str]
+) -> str:
     """What runs, where, for how long, and the smallest differences the design can detect."""
     part = cfg.only or "methods and every ablation"
     kept = [stage.name for stage in plan if stage.name in in_archive and stage not in todo]
@@ -51,6 +60,7 @@ def banner(cfg: StudyConfig, plan: list[Stage], todo: list[Stage], in_archive: s
         f"{cfg.base.rounds} rounds",
         f"  {len(plan)} stages, {cfg.jobs} at a time; output {cfg.output_dir} (rerun to resume)",
         *([f"  {len(kept)} of them archived in {cfg.archive} (not run again)"] if kept else []),
+        *([f"  data restored from the archive: {', '.join(restore)}"] if restore else []),
         f"  expected run time of the {len(todo)} stages to run: about "
         f"{sum(stage_minutes(cfg, s) for s in todo) / cfg.jobs / 60:.1f} h at --base.pace",
         *(f"  {line}" for line in sensitivity(cfg)),
@@ -61,19 +71,23 @@ def main(argv: list[str]) -> int:
     cfg = parse_args(argv)
     plan = build_plan(cfg)
     digest = config_identity(cfg)[1]
-    in_archive = archived(cfg.archive, digest)
+    in_archive, data = archived(cfg.archive, digest), carried(cfg.archive, digest)
     markers = RunLayout(cfg.output_dir)
-    todo = stages_to_run(plan, {s.name for s in plan if markers.done(s.name)}, in_archive)
-    print(banner(cfg, plan, todo, in_archive), flush=True)
+    done = {s.name for s in plan if markers.done(s.name)}
+    todo = stages_to_run(plan, done, in_archive, data)
+    restore = to_restore(todo, done, data)
+    print(banner(cfg, plan, todo, in_archive, restore), flush=True)
     if cfg.dry_run:
         for stage in plan:
             check_stage(cfg, stage)
-            status = "" if stage in todo else " [archived]" if stage.name in in_archive else " [done]"
+            status = "" if stage in todo else " [done]" if stage.name in done else " [archived]"
+            status += " [data restored]" if stage.name in restore else ""
             print(f"  {stage.describe()}{status}")
         return 0
     failures = None
     if not cfg.report_only:
         with run_lock(cfg.output_dir):
+            restore_stages(cfg, digest, restore)
             failures = run_plan(cfg, todo)
     if cfg.archive is not None:
         added = export_stages(cfg, digest, commit())

@@ -55,18 +55,20 @@ def rounds_config(
     return run
 
 
-def copy_run(source: Path, target: Path) -> None:
-    """Start ``target`` as a copy of the finished run ``source`` (its markers rewritten to the copy).
+def copy_run(source: Path, target: Path, recorded_as: Path | None = None) -> None:
+    """Start ``target`` as a copy of the finished run ``source``, the paths its markers recorded (those
+    of ``source``, or of ``recorded_as`` for an archived copy) rewritten to the copy.
 
     The copy is made aside and renamed into place, so a kill leaves no half-copied run behind.
     """
     if target.exists():
         return
+    recorded = str(recorded_as or source)
     aside = target.with_name(f".{target.name}.copy")
     shutil.rmtree(aside, ignore_errors=True)
     shutil.copytree(source, aside, symlinks=True)
     for path in [*aside.glob("stages/*.json"), *aside.glob("eval/*.json")]:
-        path.write_text(path.read_text().replace(str(source), str(target)))
+        path.write_text(path.read_text().replace(recorded, str(target)))
     aside.rename(target)
 
 
