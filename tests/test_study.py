@@ -200,6 +200,7 @@ def test_an_archive_carries_the_results_over_sittings(tiny_study, tmp_path):
     )
     # A stage the archive lacks runs, with the archived stages whose data it needs; the rest do not.
     index = json.loads((archive / "archive.json").read_text())
+    assert all(e["ran_commit"] and e["ran_commit"] == e["archived_commit"] for e in index["stages"].values())
     del index["stages"]["memory_fifo_50pct"]
     (archive / "archive.json").write_text(json.dumps(index))
     dry = study(tmp_path / "next", "--dry_run", f"--archive={archive}")

@@ -12,7 +12,8 @@ The archive mirrors the output folder, without datasets or policies:
   demos and deployed pi_1, a Sirius run's round datasets and memories), without optimizer states,
   plots or a method run's policies; it is dropped once every stage that needs it is archived;
 - ``archive.json``: the config's sha256 (an archive of another config is refused) and, per stage,
-  the commit and time it was archived, and the folder its carried data was copied from.
+  the commit that ran it (from its marker), the commit and time it was archived, and the folder its
+  carried data was copied from.
 
 An archived stage counts as finished for the report. When a stage to run needs an archived stage's
 data, that data is restored into the output folder from ``data/`` or, where the archive has none,
@@ -212,7 +213,11 @@ def export_stages(cfg: StudyConfig, digest: str, commit: str | None) -> list[str
         if stage.kind in (Kind.METHOD, Kind.REACTION):
             _archive_run(study.run(stage.name), StudyLayout(archive).run(stage.name))
         _copy(markers.marker(stage.name), RunLayout(archive).marker(stage.name))
-        index["stages"][stage.name] = {"commit": commit, "archived": time.strftime("%Y-%m-%d %H:%M:%S")}
+        index["stages"][stage.name] = {
+            "ran_commit": markers.info(stage.name).get("commit"),
+            "archived_commit": commit,
+            "archived": time.strftime("%Y-%m-%d %H:%M:%S"),
+        }
         added.append(stage.name)
         write_atomic(archive / ARCHIVE_FILE, json.dumps(index, indent=2, sort_keys=True))
     _update_carried_data(cfg, index, plan)

@@ -1,9 +1,10 @@
 """Run a study's stages, ``--jobs`` at a time, each in its own spawned process with its own log.
 
-A stage's marker (``<output_dir>/stages/<name>.json``) is written by its worker once the job has
-returned, so a rerun skips exactly the finished stages; an unfinished one resumes from its own
-outputs. A failed stage does not stop the others: the stages that need it are skipped, the rest run,
-and the failures are named at the end, after the report of what did finish.
+A stage's marker (``<output_dir>/stages/<name>.json``, with the commit of the code that ran it) is
+written by its worker once the job has returned, so a rerun skips exactly the finished stages; an
+unfinished one resumes from its own outputs. A failed stage does not stop the others: the stages that
+need it are skipped, the rest run, and the failures are named at the end, after the report of what
+did finish.
 SIGINT/SIGTERM stop every worker (``stop_workers``).
 """
 
@@ -25,6 +26,7 @@ from lerobot_sirius.stopping import EXIT_CODES, Interrupted, worker_signals
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import run_stage
 from lerobot_sirius.study.plan import Stage, StudyLayout
+from lerobot_sirius.study.report import commit
 
 
 def _worker(cfg: StudyConfig, stage: Stage) -> None:
@@ -46,7 +48,8 @@ def _worker(cfg: StudyConfig, stage: Stage) -> None:
     except BaseException:
         traceback.print_exc()
         sys.exit(1)
-    RunLayout(cfg.output_dir).finish(stage.name, {**info, "wall_s": time.perf_counter() - start}, [])
+    info = {**info, "wall_s": time.perf_counter() - start, "commit": commit()}
+    RunLayout(cfg.output_dir).finish(stage.name, info, [])
     print(f"=== finished in {time.perf_counter() - start:.0f} s", flush=True)
 
 
