@@ -88,8 +88,10 @@ def method_stages(cfg: StudyConfig) -> list[Stage]:
     for s in cfg.seeds:
         warm, sirius = warm_start_name(s), method_name(Method.SIRIUS, s)
         stages.append(Stage(warm, Part.METHODS, Kind.WARM_START, params={"seed": s}))
+        # BC-RNN starts from a copy of the warm start too; IQL trains its own pi_1 on Sirius's demos.
+        needs = {Method.SIRIUS: (warm,), Method.IWR: (warm,), Method.BC: (warm, sirius)}
         for method in cfg.methods:
-            deps = (warm,) if method in (Method.SIRIUS, Method.IWR) else (sirius,)
+            deps = needs.get(method, (sirius,))
             name = method_name(method, s)
             stages.append(Stage(name, Part.METHODS, Kind.METHOD, deps, {"seed": s, "method": method}))
     return stages
