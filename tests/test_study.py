@@ -250,6 +250,15 @@ def test_an_archive_carries_the_data_a_later_sitting_needs(tiny_study, tmp_path)
     assert "data_from" not in json.dumps(json.loads((archive / "archive.json").read_text()))
 
 
+def test_a_report_on_nothing_says_what_has_not_run(tmp_path):
+    empty = study(tmp_path / "empty", "--report_only")
+    assert empty.returncode == 0, empty.stderr[-2000:]
+    report = (tmp_path / "empty" / "report.md").read_text()
+    for part in ("memory", "p_intv", "classes", "modes", "reaction delay"):
+        assert f"### {part}\n\nnot run yet\n" in report, part
+    assert json.loads((tmp_path / "empty" / "study.json").read_text())["stages"]["finished"] == 0
+
+
 def test_cpu_study_builds_every_stage_and_states_its_cost(capsys):
     config = REPO / "configs" / "study_cpu.yaml"
     code = main(["study", f"--config_path={config}", "--output_dir=/nonexistent/x", "--dry_run"])

@@ -360,6 +360,8 @@ def ablations_markdown(ablations: dict) -> list[str]:
         for r in ablations[Part.REACTION.value]
         for row in r["rounds"]
     ]
+    if not rows:
+        return [*lines, "not run yet", ""]
     lines += table(["reaction frames", "round", "success", "intervention ratio", "intervention length"], rows)
     return lines
 
@@ -533,6 +535,7 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
         "methods": methods_summary(runs),
         "ablations": ablations_summary(cfg, finished),
     }
+    cfg.output_dir.mkdir(parents=True, exist_ok=True)
     summary["plots"] = [str(p) for p in write_plots(summary, layout.plots)]
     if any(runs.values()) or reactions:
         summary["recording"] = str(write_recording(cfg, runs, reactions, cfg.output_dir / "study.rrd"))
