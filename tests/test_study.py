@@ -226,6 +226,7 @@ def test_an_archive_carries_the_data_a_later_sitting_needs(tiny_study, tmp_path)
     assert sorted(p.name for p in data.iterdir()) == ["sirius_seed_0", "warm_start_seed_0"]
     assert list((data / "warm_start_seed_0").rglob("model.safetensors"))  # pi_1, for the reaction runs
     assert not list(data.rglob("training_state")) and not (data / "sirius_seed_0" / "policies").exists()
+    assert not [p for p in data.rglob("*") if p.is_symlink()]  # links do not survive every checkout
     assert list((data / "sirius_seed_0" / "rounds").rglob("*.parquet")) and not list(data.glob("*/memory"))
     # The next sitting, in a new output folder, restores that data instead of rerunning its stages.
     later = tmp_path / "later"

@@ -30,6 +30,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+from lerobot.utils.constants import CHECKPOINTS_DIR
+from lerobot.utils.train_utils import update_last_checkpoint
 
 from lerobot_sirius.data.frames import FrameLabels
 from lerobot_sirius.data.round_dataset import read_labels
@@ -141,7 +143,8 @@ def _carry_run(stage: Stage, run: Path, target: Path) -> None:
 
     def ignore(folder: str, names: list[str]) -> set[str]:
         ignored = set(shutil.ignore_patterns(*skip)(folder, names))
-        if Path(folder).name == "checkpoints":
+        if Path(folder).name == CHECKPOINTS_DIR:  # ``last`` is a link: restoring makes it again
+            ignored |= {n for n in names if (Path(folder) / n).is_symlink()}
             ignored |= {n for n in names if (Path(folder) / n).resolve() not in kept}
         return ignored
 
@@ -150,6 +153,13 @@ def _carry_run(stage: Stage, run: Path, target: Path) -> None:
     shutil.copytree(run, aside, symlinks=True, ignore=ignore)
     shutil.rmtree(target, ignore_errors=True)
     aside.rename(target)
+
+
+def relink_last_checkpoints(run: Path) -> None:
+    """LeRobot's ``last`` link of each restored policy, to its latest kept checkpoint (the archive holds
+    no links, which would not survive every checkout)."""
+    for checkpoints in (run / "policies").glob(f"*/{CHECKPOINTS_DIR}"):
+        update_last_checkpoint(max(p for p in checkpoints.iterdir() if p.name.isdigit()))
 
 
 def rebuild_memories(cfg: StudyConfig, stage: Stage, run: Path) -> None:
@@ -176,6 +186,7 @@ def restore_stages(cfg: StudyConfig, digest: str, names: list[str]) -> None:
         target = study.run(name)
         shutil.rmtree(target, ignore_errors=True)
         copy_run(cfg.archive / DATA_DIR / name, target, recorded_as=Path(recorded))
+        relink_last_checkpoints(target)
         rebuild_memories(cfg, stages[name], target)
         marker = RunLayout(cfg.archive).marker(name).read_text().replace(recorded, str(target))
         markers.marker(name).parent.mkdir(parents=True, exist_ok=True)
