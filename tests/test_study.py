@@ -144,6 +144,8 @@ def test_ablations_vary_one_setting_each(tiny_study):
     (reaction,) = ablations["reaction"]
     assert reaction["reaction_frames"] == 5 and [r["round"] for r in reaction["rounds"]] == [0, 1]
     report = (out / "report.md").read_text()
+    title = report.splitlines()[0]
+    assert title.startswith("# Study: Lift, seeds [0, 1], methods") and str(out) not in title
     for heading in (
         "## Methods over rounds",
         "### Paired differences",

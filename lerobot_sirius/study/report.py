@@ -369,7 +369,7 @@ def ablations_markdown(ablations: dict) -> list[str]:
 def markdown(summary: dict) -> str:
     s = summary["stages"]
     lines = [
-        f"# Study {summary['output_dir']}",
+        f"# Study: {summary['title']}",
         "",
         f"Command: `{summary['command']}`  ",
         f"Machine: {summary['machine']}  ",
@@ -516,6 +516,7 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
     done = set(finished)
     runs, reactions = method_runs(finished), reaction_runs(finished)
     summary = {
+        "title": f"{cfg.base.env.task}, seeds {cfg.seeds}, methods {cfg.methods}, {cfg.base.rounds} rounds",
         "output_dir": str(cfg.output_dir),
         "command": command,
         "machine": f"{platform.machine()}, {len(os.sched_getaffinity(0))} cores, {platform.platform()}",
