@@ -36,10 +36,11 @@ from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
 from lerobot_sirius.recording import RecordConfig, record
 from lerobot_sirius.recording.config import DisplayConfig, RecordDatasetConfig, StopConfig
 from lerobot_sirius.recording.live_view import CLASS_ENTITY, INTV_COUNT_ENTITY
-from lerobot_sirius.recording.writer import repair
+from lerobot_sirius.recording.writer import RoundWriter, repair
 from lerobot_sirius.references import PolicyRef
 from lerobot_sirius.robots import RobosuiteRobotConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
+from lerobot_sirius.testing.datasets import low_dim_features
 from lerobot_sirius.testing.fakes import FakeFollowerConfig, ScriptedOperatorConfig
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
@@ -246,6 +247,25 @@ def test_repair_restores_an_info_json_emptied_by_a_kill(tmp_path, demos):
     assert ds.num_episodes == 2 and len(ds) == summary["frames"]
     (root / "meta" / "info.json").write_text("")
     assert run(root, env=lift_env(), resume=True, dataset_num_episodes=1)["episodes_saved"] == 1
+
+
+def test_a_kill_in_the_first_save_leaves_a_dataset_that_starts_afresh(tmp_path):
+    root = tmp_path / "first_save"
+    cfg = RecordDatasetConfig(repo_id="local/first_save", root=root, round=0, video=False)
+    RoundWriter.open(cfg, low_dim_features(), "synthetic", resume=False)  # killed before its first save ended
+    data = root / "data" / "chunk-000"
+    data.mkdir(parents=True)
+    (data / "file-000.parquet").write_bytes(b"PAR1")  # LeRobot had begun the episode's data file
+    (root / "meta" / "info.json").write_text("")  # and was rewriting info.json in place
+    writer = RoundWriter.open(cfg, low_dim_features(), "synthetic", resume=True)
+    for _ in range(5):
+        frame = {"observation.state": np.zeros(9, np.float32), "action": np.zeros(7, np.float32),
+                 "next.success": np.array([False]), "task": "t"}  # fmt: skip
+        writer.add(frame, DataClass.DEMO)
+    assert writer.save() == 0
+    writer.close()
+    ds = LeRobotDataset("local/first_save", root=root)
+    assert ds.num_episodes == 1 and len(ds) == 5
 
 
 def test_repair_drops_a_half_saved_episode(tmp_path, demos):

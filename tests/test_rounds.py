@@ -16,7 +16,9 @@ from lerobot_sirius.commands.rounds import parse_args
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
+from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.report import RESULT_FIELDS
+from lerobot_sirius.rounds.stages import ensure_demos, record_stage
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lift_tiny.yaml"
 
@@ -234,3 +236,14 @@ def test_kill_after_first_round_then_resume(tmp_path):
     # Algorithm 1: round 2 is collected by pi_1 while pi_2 trains
     assert results["protocol"] == "parallel"
     assert [row["deployed_policy"] for row in results["rounds"]] == [None, "policy_001", "policy_001"]
+
+
+def test_a_kill_while_the_demo_dataset_was_created_records_it_afresh(tmp_path):
+    out = tmp_path / "run"
+    cfg = parse_args([f"--config_path={CONFIG}", f"--output_dir={out}", "--warm_start.num_demos=1"])
+    layout = RunLayout(cfg.output_dir)
+    root = layout.round_dataset(0)
+    (root / "meta").mkdir(parents=True)
+    (root / "meta" / "info.json").write_text("")  # LeRobot was writing it when the kill came; nothing sealed
+    ensure_demos(cfg, layout)
+    assert len(read_episodes(root)) == 1 and layout.done(record_stage(0))

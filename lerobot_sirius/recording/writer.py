@@ -5,15 +5,16 @@ buffers episode metadata until ``finalize()``; a process killed before that leav
 be read. ``RoundWriter`` therefore seals the dataset after every saved episode: it finalizes, then
 continues the next episode the way LeRobot resumes an existing dataset, into new data, metadata and
 video files. An episode counts as saved once its metadata file is complete. LeRobot rewrites
-``info.json`` in place at every save, so a kill can leave it empty; each seal therefore also writes a
-copy, ``meta/info.sealed.json``, atomically. ``repair`` cleans up after a hard kill (run by
-``--resume``): ``info.json`` is read through ``load_info``, which restores it from that copy when it
-cannot be read; repair drops files of an episode whose save did not finish, leftover temporary images
-and video encodes, and brings ``info.json`` back in line with the saved episodes.
+``info.json`` in place at every save, so a kill can leave it empty; creating the dataset and each seal
+therefore also write a copy, ``meta/info.sealed.json``, atomically. ``repair`` cleans up after a hard
+kill (run by ``--resume``): ``info.json`` is read through ``load_info``, which restores it from that
+copy when it cannot be read; repair drops files of an episode whose save did not finish, leftover
+temporary images and video encodes, and brings ``info.json`` back in line with the saved episodes.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -71,6 +72,7 @@ class RoundWriter:
                 cfg.repo_id, root, cfg.fps, features, robot_type=robot_type, use_videos=cfg.video,
                 image_writer_threads=cfg.image_writer_threads if has_cameras else 0,
             )  # fmt: skip
+            seal_info(root)
             return cls(dataset, cfg.round, cfg.preintv_frames, created=True)
         cls.check_target(cfg, features, resume)
         for fixed in repair(root):
@@ -141,10 +143,7 @@ class RoundWriter:
         # LeRobot's resume path reads only the last episode's row (its file indices, its end index);
         # reloading all episode metadata with load_episodes after each episode costs O(episodes).
         dataset.meta.episodes = [last_episode_row(dataset.root)]
-        info = dataset.root / "meta" / "info.json"
-        partial = info.with_name(f".{SEALED_INFO}.partial")
-        shutil.copyfile(info, partial)
-        os.replace(partial, info.with_name(SEALED_INFO))
+        seal_info(dataset.root)
 
     def close(self) -> None:
         """Drop the episode in progress, close the files, and clean up after a save that failed.
@@ -160,6 +159,30 @@ class RoundWriter:
             return
         for fixed in repair(self.root):
             logging.warning("%s: %s", self.root, fixed)
+
+
+def seal_info(root: Path) -> None:
+    """Copy ``meta/info.json`` to ``SEALED_INFO`` atomically: at creation (a kill in the first save
+    then finds a sealed dataset of no episode, which starts afresh) and after every saved episode."""
+    info = root / "meta" / "info.json"
+    partial = info.with_name(f".{SEALED_INFO}.partial")
+    shutil.copyfile(info, partial)
+    os.replace(partial, info.with_name(SEALED_INFO))
+
+
+def killed_in_creation(root: Path) -> bool:
+    """A dataset whose creation a kill cut short, so nothing was saved in it: no ``info.json``, or
+    an unreadable one and no sealed copy (the writer seals the dataset as soon as it is created)."""
+    info = root / "meta" / "info.json"
+    if not info.is_file():
+        return True
+    if info.with_name(SEALED_INFO).is_file():
+        return False
+    try:
+        json.loads(info.read_text())
+    except (OSError, json.JSONDecodeError):
+        return True
+    return False
 
 
 def last_episode_row(root: Path) -> dict:

@@ -30,6 +30,7 @@ from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.evaluation import evaluate, wilson_interval
 from lerobot_sirius.recording.config import RecordConfig, RecordDatasetConfig, StopConfig
 from lerobot_sirius.recording.loop import record
+from lerobot_sirius.recording.writer import killed_in_creation
 from lerobot_sirius.references import PolicyRef, local_repo_id
 from lerobot_sirius.rounds.config import CheckpointChoice, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
@@ -62,7 +63,7 @@ def eval_stage(k: int) -> str:
 
 def recorded_episodes(root: Path) -> int:
     """Episodes already saved in a (possibly unfinished) round dataset."""
-    return int(load_info(root)["total_episodes"]) if (root / "meta" / "info.json").is_file() else 0
+    return 0 if killed_in_creation(root) else int(load_info(root)["total_episodes"])
 
 
 def session_dataset(cfg: RoundsConfig, root: Path, name: str, episodes: int, r: int) -> RecordDatasetConfig:
@@ -86,8 +87,8 @@ def session_config(
     teleop = dataclasses.replace(cfg.teleop)
     if hasattr(teleop, "task") and cfg.robot is None:
         teleop.task = cfg.env.task
-    if dataset.root.exists() and not (dataset.root / "meta" / "info.json").is_file():
-        shutil.rmtree(dataset.root)  # a kill while the dataset was being created: nothing was saved in it
+    if dataset.root.exists() and killed_in_creation(dataset.root):
+        shutil.rmtree(dataset.root)
     return RecordConfig(
         env=cfg.env if cfg.robot is None else None,
         robot=cfg.robot,
