@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 
 def fmt(value: object, digits: int = 3) -> str:
@@ -12,6 +13,15 @@ def fmt(value: object, digits: int = 3) -> str:
     if isinstance(value, float):
         return f"{value:.{digits}f}"
     return str(value)
+
+
+def shown_path(path: Path) -> str:
+    """``path`` as a report shows it: relative to the working directory when below it, so that a
+    committed report names no machine's folders."""
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
 
 
 def format_table(headers: Sequence[str], rows: Sequence[Sequence[object]], digits: int = 3) -> str:

@@ -34,9 +34,11 @@ def study_command(out: Path) -> list[str]:
     return [sys.executable, "-m", "lerobot_sirius", "study", f"--config_path={TINY}", f"--output_dir={out}"]
 
 
-def study(out: Path, *flags: str, timeout: float = 900) -> subprocess.CompletedProcess:
+def study(
+    out: Path, *flags: str, timeout: float = 900, cwd: Path | None = None
+) -> subprocess.CompletedProcess:
     command = [*study_command(out), *flags]
-    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=ENV)
+    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, env=ENV, cwd=cwd)
 
 
 def kill_after_first_stage(out: Path, timeout: float = 300) -> Path:
@@ -189,10 +191,12 @@ def test_an_archive_carries_the_results_over_sittings(tiny_study, tmp_path):
     files = [p for p in archive.rglob("*") if p.is_file()]
     assert not [p for p in files if p.suffix in (".parquet", ".safetensors", ".mp4")]
     assert sum(p.stat().st_size for p in files) < 2_000_000
-    # A later sitting with an empty output folder reports the same numbers and runs nothing.
+    # A later sitting with an empty output folder reports the same numbers and runs nothing, and
+    # names the archive as it was given (relative), not by this machine's absolute path.
     later = tmp_path / "later"
-    report = study(later, "--report_only", f"--archive={archive}")
+    report = study(later, "--report_only", "--archive=archive", cwd=tmp_path)
     assert report.returncode == 0, report.stderr[-2000:]
+    assert "From the archive archive (earlier sittings)" in (later / "report.md").read_text()
     before, after = (json.loads((d / "study.json").read_text()) for d in (out, later))
     assert after["methods"] == before["methods"] and after["ablations"] == before["ablations"]
     assert after["stages"]["finished"] == 19 and len(after["stages"]["from_archive"]) == 19

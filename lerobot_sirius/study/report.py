@@ -20,7 +20,7 @@ import numpy as np
 import rerun as rr
 from matplotlib.figure import Figure
 
-from lerobot_sirius.formatting import fmt
+from lerobot_sirius.formatting import fmt, shown_path
 from lerobot_sirius.rounds.config import Method
 from lerobot_sirius.rounds.layout import write_atomic
 from lerobot_sirius.study.archive import last_memory_labels
@@ -517,7 +517,7 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
     runs, reactions = method_runs(finished), reaction_runs(finished)
     summary = {
         "title": f"{cfg.base.env.task}, seeds {cfg.seeds}, methods {cfg.methods}, {cfg.base.rounds} rounds",
-        "output_dir": str(cfg.output_dir),
+        "output_dir": shown_path(cfg.output_dir),
         "command": command,
         "machine": f"{platform.machine()}, {len(os.sched_getaffinity(0))} cores, {platform.platform()}",
         "commit": commit(),
@@ -528,7 +528,7 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
             "total": len(every),
             "missing": [stage.name for stage in every if stage.name not in done],
             "from_archive": sorted(name for name, (_, root) in finished.items() if root != cfg.output_dir),
-            "archive": None if cfg.archive is None else str(cfg.archive),
+            "archive": None if cfg.archive is None else shown_path(cfg.archive),
         },
         "sensitivity": sensitivity_numbers(cfg),
         "sensitivity_lines": sensitivity(cfg),
@@ -537,8 +537,8 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
         "ablations": ablations_summary(cfg, finished),
     }
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
-    summary["plots"] = [str(p) for p in write_plots(summary, layout.plots)]
+    summary["plots"] = [shown_path(p) for p in write_plots(summary, layout.plots)]
     if any(runs.values()) or reactions:
-        summary["recording"] = str(write_recording(cfg, runs, reactions, cfg.output_dir / "study.rrd"))
+        summary["recording"] = shown_path(write_recording(cfg, runs, reactions, cfg.output_dir / "study.rrd"))
     write_atomic(cfg.output_dir / "study.json", json.dumps(summary, indent=2, default=str))
     return write_atomic(cfg.output_dir / "report.md", markdown(summary))
