@@ -192,7 +192,7 @@ def test_an_archive_carries_the_results_over_sittings(tiny_study, tmp_path):
     assert not [p for p in files if p.suffix in (".parquet", ".safetensors", ".mp4")]
     assert sum(p.stat().st_size for p in files) < 2_000_000
     # A later sitting with an empty output folder reports the same numbers and runs nothing, and
-    # names the archive as it was given (relative), not by this machine's absolute path.
+    # names the archive relative to its working directory, not by this machine's absolute path.
     later = tmp_path / "later"
     report = study(later, "--report_only", "--archive=archive", cwd=tmp_path)
     assert report.returncode == 0, report.stderr[-2000:]
