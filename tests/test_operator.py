@@ -34,8 +34,16 @@ def run_team(env, op, policy, seed: int) -> list[dict]:
         proposal = policy(env, frame)
         command = op.gate(obs, proposal)
         action, data_class = choose_action(command, proposal, op, ACTION_NAMES)
-        frames.append({"active": command.active, "class": data_class, "trouble_since": op.watch.trouble_since,
-                       "stage": op.expert.stage(env), "phase": op.expert.phase, "success": False})
+        frames.append(
+            {
+                "active": command.active,
+                "class": data_class,
+                "trouble_since": op.watch.trouble_since,
+                "stage": op.expert.stage(env),
+                "phase": op.expert.phase,
+                "success": False,
+            }
+        )
         obs, _, _, _, info = env.step(action)
         frames[-1]["success"] = info["is_success"]
         streak = streak + 1 if info["is_success"] else 0
@@ -178,7 +186,7 @@ def test_hands_back_past_the_grasp_only_once_it_is_stable_and_never_at_success(n
         start = handback.frame
         assert frames[start]["active"] is False and frames[start - 1]["active"] is True
         assert handback.stage == 1 and handback.phase not in op.expert.critical_phases
-        held = [f["stage"] >= 1 for f in frames[start - op.config.stable_frames:start]]
+        held = [f["stage"] >= 1 for f in frames[start - op.config.stable_frames : start]]
         assert all(held), "the grasp must hold for stable_frames before the hand-back"
         assert handback.time_left > op.clock_threshold() + op.config.handback_slack_frames
     assert len(trace.takeovers) == len(trace.handbacks) + 1
@@ -190,14 +198,18 @@ def test_hands_back_past_the_grasp_only_once_it_is_stable_and_never_at_success(n
 
 
 def test_no_hand_back_when_little_time_is_left():
-    env = RobosuiteEnv(task="NutAssemblySquare", horizon=250, terminate_on_success=False)
+    # 300 frames: time enough to take over for trouble at the reach, not to hand back after the grasp
+    env = RobosuiteEnv(task="NutAssemblySquare", horizon=300, terminate_on_success=False)
     op = operator(env)
     frames = run_team(env, op, zeros, seed=0)
     trace = op.trace()
     assert frames[-1]["success"]
     (takeover,) = trace.takeovers  # with 400 frames it hands back after the grasp; here it may not
-    assert not trace.handbacks
+    assert takeover.hold is None and not trace.handbacks
+    (keep,) = trace.keeps  # the dropped hand-back is logged, with why
+    assert keep.reason == keep.hold == "time_short" and keep.stage == 1 and keep.frame > takeover.frame
     assert intv_runs(frames) == [(takeover.frame, len(frames))]
+    assert [i.hold for i in trace.interventions()] == ["time_short"]
 
 
 def test_a_second_failure_at_the_same_bottleneck_keeps_control(nut):
@@ -256,7 +268,7 @@ def test_a_badly_held_nut_is_taken_over_set_down_and_grasped_again(nut):
     frames = run_team(nut, op, grasps_then_tilts, seed=0)
     (takeover,) = op.trace().takeovers
     assert takeover.reason == "bad_grasp"
-    assert "set_down" in {f["phase"] for f in frames[takeover.frame:]} and op.expert.regrasps == 1
+    assert "set_down" in {f["phase"] for f in frames[takeover.frame :]} and op.expert.regrasps == 1
     assert frames[-1]["success"]
 
 

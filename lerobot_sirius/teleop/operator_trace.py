@@ -1,4 +1,5 @@
-"""What the simulated operator did in one episode: takeovers, hand-backs, expert recoveries.
+"""What the simulated operator did in one episode: takeovers, hand-backs, expert recoveries, and
+decisions to keep control.
 
 ``SimulatedOperator.trace()`` returns an :class:`OperatorTrace`; ``to_dict()`` makes it JSON-ready so
 the recording and rounds code can store it next to an episode. Frames count the operator's ``gate``
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-TAKEOVER, HANDBACK, RECOVER = "takeover", "handback", "recover"
+TAKEOVER, HANDBACK, RECOVER, KEEP = "takeover", "handback", "recover", "keep"
 OPERATOR, ROBOT = "operator", "robot"
 
 
@@ -24,11 +25,11 @@ class OperatorEvent:
     time left for anything but finishing now, taken at once); for a hand-back: ``cleared`` (the
     bottleneck's milestone held for the stable time); for a recovery: ``jammed`` (the expert itself
     made no progress and the arm hardly moved), ``no_progress`` (it made none for much longer,
-    however it moved) or ``outstretched`` (the arm is nearly straight, where it jams). ``hold`` is
-    set on takeovers after which the operator means to keep control to the end, and says why:
-    ``final_bottleneck`` (the last bottleneck: it hands back no more), ``repeat_failure`` (a second
-    failure at the same bottleneck) or ``time_short``; a hand-back planned but dropped for lack of
-    time shows as an intervention that runs to the end.
+    however it moved) or ``outstretched`` (the arm is nearly straight, where it jams); for a keep:
+    ``time_short`` (the bottleneck was cleared, but too little time is left to hand back). ``hold``
+    is set on takeovers after which the operator means to keep control to the end, and on keeps, and
+    says why: ``final_bottleneck`` (the last bottleneck: it hands back no more), ``repeat_failure``
+    (a second failure at the same bottleneck) or ``time_short``.
     """
 
     frame: int
@@ -44,7 +45,8 @@ class OperatorEvent:
 
 @dataclass
 class Intervention:
-    """Frames ``[frame, end)`` driven by the operator."""
+    """Frames ``[frame, end)`` driven by the operator; ``hold`` is why it kept control to the end (from
+    the takeover, or from a keep during the intervention), None where it meant to hand back."""
 
     frame: int
     end: int
@@ -86,6 +88,10 @@ class OperatorTrace:
     def recoveries(self) -> list[OperatorEvent]:
         return self.of_kind(RECOVER)
 
+    @property
+    def keeps(self) -> list[OperatorEvent]:
+        return self.of_kind(KEEP)
+
     def interventions(self, frames: int | None = None) -> list[Intervention]:
         """Each takeover with the hand-back that ended it; an open one ends at ``frames`` (default: all
         frames gated so far)."""
@@ -94,7 +100,9 @@ class OperatorTrace:
         for takeover in self.takeovers:
             handback = next(handbacks, None)
             end = end_of_episode if handback is None else handback.frame
-            out.append(Intervention(takeover.frame, end, takeover.reason, takeover.stage, takeover.hold))
+            kept = next((k.hold for k in self.keeps if takeover.frame <= k.frame < end), None)
+            hold = takeover.hold or kept
+            out.append(Intervention(takeover.frame, end, takeover.reason, takeover.stage, hold))
         return out
 
     def to_dict(self) -> dict:

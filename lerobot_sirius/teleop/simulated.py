@@ -20,7 +20,8 @@ and the clock:
 * *Hand-back*: only once the bottleneck it took over at is cleared (the expert's next milestone) and
   has stayed cleared for ``stable_frames`` frames, outside a critical phase, with time to spare
   (``handback_slack_frames`` beyond the clock's threshold), and never at the last bottleneck (the task
-  itself: it never leaves the success hold to the robot). The ``max_failures``-th takeover at the
+  itself: it never leaves the success hold to the robot). Cleared without that time to spare, it
+  keeps control to the end and logs a ``keep``. The ``max_failures``-th takeover at the
   same bottleneck keeps control to the end.
 * *Stuck*: while in control, if its own expert makes no progress for ``stuck_frames`` frames while
   the arm hardly moves (jammed: a pose it cannot reach), or for ``stuck_loop_frames`` however it
@@ -50,6 +51,7 @@ from lerobot_sirius.experts import ExpertStyleConfig, make_expert
 from lerobot_sirius.teleop.gated import GatedTeleoperator, OperatorCommand
 from lerobot_sirius.teleop.operator_trace import (
     HANDBACK,
+    KEEP,
     OPERATOR,
     RECOVER,
     ROBOT,
@@ -182,7 +184,7 @@ class SimulatedOperator(GatedTeleoperator):
         self._trace = OperatorTrace(seed=seed, horizon=horizon)
 
     def trace(self) -> OperatorTrace:
-        """What the operator did in the current episode so far (takeovers, hand-backs, recoveries)."""
+        """What the operator did in the current episode so far (takeovers, hand-backs, recoveries, keeps)."""
         return self._trace
 
     def time_left(self) -> int:
@@ -352,6 +354,7 @@ class SimulatedOperator(GatedTeleoperator):
             return
         if self.time_left() <= self.clock_threshold() + self.config.handback_slack_frames:
             watch.hold = TIME_SHORT
+            self._log(KEEP, TIME_SHORT, stage, hold=TIME_SHORT)
             return
         watch.active = False
         watch.trouble_since = watch.clean_since = watch.cleared_since = None
