@@ -13,7 +13,7 @@ base:
   # warm start 15 min, Sirius or IWR 48 min); only the banner's run-time estimate uses it.
   pace:
     env_steps_per_s: 23
-    train_steps_per_s: 10
+    train_samples_per_s: 160  # 10 steps/s at batch 16
   env:
     task: NutAssemblySquare
     episode_length: 400

@@ -12,7 +12,7 @@ import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from PIL import Image
 
-from lerobot_sirius.commands.rounds import parse_args
+from lerobot_sirius.commands.rounds import banner, parse_args
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
@@ -140,7 +140,7 @@ def test_rounds_start_from_a_lerobot_record_dataset_and_the_users_trained_policy
 def test_iql_is_a_method_trained_on_another_runs_rounds(finished_run, tmp_path):
     source, _ = finished_run
     text = CONFIG.read_text()
-    policy = text[text.index("policy:"):text.index("warm_start:")]
+    policy = text[text.index("policy:") : text.index("warm_start:")]
     config = tmp_path / "iql.yaml"
     config.write_text(text.replace(policy, "policy:\n  type: iql\n  device: cpu\n  hidden_dims: [32, 32]\n"))
     out = tmp_path / "iql"
@@ -199,6 +199,18 @@ def test_data_from_trains_iwr_fine_tuned_on_another_runs_rounds(finished_run, tm
 @pytest.mark.parametrize(("method", "scheme"), [("sirius", "sirius"), ("iwr", "iwr"), ("bc", "uniform")])
 def test_method_picks_the_weighting_scheme(method, scheme):
     assert parse_args([f"--config_path={CONFIG}", f"--method={method}"]).weighting.scheme == scheme
+
+
+def test_the_run_time_estimate_counts_training_windows_not_steps():
+    def minutes(*flags: str) -> float:
+        return parse_args([f"--config_path={CONFIG}", *flags]).estimated_minutes()
+
+    # a batch 4 times as large trains 4 times the windows per step, so its training takes 4 times as long
+    base, wider = minutes("--train.batch_size=8"), minutes("--train.batch_size=32")
+    cfg = parse_args([f"--config_path={CONFIG}", "--train.batch_size=8"])
+    training = (cfg.rounds + 1) * cfg.train.steps * 8 / cfg.pace.train_samples_per_s / 60
+    assert training > 0 and wider - base == pytest.approx(3 * training)
+    assert f"expected run time: about {base:.0f} min" in banner(cfg)
 
 
 def test_rerun_of_a_finished_run_redoes_nothing(finished_run):

@@ -166,9 +166,16 @@ class PaceConfig:
     """
 
     env_steps_per_s: float = 100.0
-    train_steps_per_s: float = 20.0
+    # Training windows per second (steps x batch size): 20 steps/s at batch 16. Counting windows
+    # rather than steps keeps the estimate honest when --train.batch_size changes; a larger batch
+    # costs a little less per window here (docs/benchmarks.md, "Policy training"), so it errs long.
+    train_samples_per_s: float = 320.0
     # Frames of an average episode, as a share of the horizon (deployment and evaluation episodes).
     episode_length_share: float = 0.5
+
+    def train_seconds(self, steps: int, batch_size: int) -> float:
+        """Time of ``steps`` training steps of ``batch_size`` windows at this pace."""
+        return steps * batch_size / self.train_samples_per_s
 
 
 @dataclass
@@ -253,7 +260,7 @@ class RoundsConfig:
         evaluated = (self.rounds + 1) * self.eval.n_episodes / workers
         steps_per_s = self.pace.env_steps_per_s if self.robot is None else self.dataset.fps
         env_s = (recorded + evaluated) * horizon / steps_per_s
-        train_s = (self.rounds + 1) * self.train.steps / self.pace.train_steps_per_s
+        train_s = (self.rounds + 1) * self.pace.train_seconds(self.train.steps, self.train.batch_size)
         return (env_s + train_s) / 60.0
 
     @property

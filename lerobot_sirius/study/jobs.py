@@ -246,7 +246,10 @@ def variant_minutes(cfg: StudyConfig, stage: Stage, run: RoundsConfig) -> float:
     pace = run.pace
     checkpoints = run.train.steps // cfg.ablations.save_freq if stage.part is Part.MEMORY else 1
     frames = cfg.ablations.n_episodes * checkpoints * run.episode_frames() * pace.episode_length_share
-    seconds = run.train.steps / pace.train_steps_per_s + frames / pace.env_steps_per_s / run.eval.n_workers
+    seconds = (
+        pace.train_seconds(run.train.steps, run.train.batch_size)
+        + frames / pace.env_steps_per_s / run.eval.n_workers
+    )
     return seconds / 60
 
 
