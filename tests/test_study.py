@@ -60,6 +60,12 @@ def kill_after_first_stage(out: Path, timeout: float = 300) -> Path:
     pytest.fail(f"no stage finished within {timeout} s: {(out.parent / 'killed.log').read_text()[-2000:]}")
 
 
+def trials(run: Path, policy: int) -> dict[int, bool]:
+    """The reported trials of one policy of a rounds run: trial seed -> success."""
+    report = json.loads((run / "eval" / f"policy_{policy:03d}.json").read_text())["report"][0]
+    return {e["seed"]: e["success"] for e in report["episodes"]}
+
+
 @pytest.fixture(scope="module")
 def tiny_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study") / "tiny"
@@ -121,6 +127,16 @@ def test_methods_share_the_warm_start_and_are_paired(tiny_study):
     assert [e["round"] for e in sirius] == [0, 1] and all(list(e["per_seed"]) == ["0", "1"] for e in sirius)
     pairs = methods["paired"]["sirius-iql"][1]
     assert pairs["pooled"]["n"] == 2 * 3 and pairs["seeds"] == seeds
+    # each method's round 1 against its own pi_1, recomputed here from the evaluation files
+    for method in ("sirius", "iql"):
+        (gain,) = methods["gain_over_pi_1"][method]
+        differences = []
+        for seed in seeds:
+            after, before = (trials(out / "runs" / f"{method}_seed_{seed}", policy) for policy in (2, 1))
+            differences += [float(after[state]) - float(before[state]) for state in before]
+        assert gain["round"] == 1 and gain["pooled"]["n"] == len(differences) == 2 * 3
+        assert gain["pooled"]["mean"] == pytest.approx(np.mean(differences))
+    assert "### Gain over pi_1" in (out / "report.md").read_text()
     for entry in methods["per_method"]["iwr"]["intervention_ratio"][1:]:
         assert 0 <= entry["low"] <= entry["mean"] <= entry["high"] <= 1
 

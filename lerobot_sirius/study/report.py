@@ -137,30 +137,44 @@ def per_round(runs: dict[int, RunResult], key: str) -> list[dict]:
     return out
 
 
-def pooled(runs: dict[int, RunResult], r: int) -> dict[Hashable, bool]:
-    return {(seed, state): ok for seed, run in runs.items() for state, ok in run.outcomes[r].items()}
+def pooled(runs: dict[int, RunResult], r: int, seeds: list[int]) -> dict[Hashable, bool]:
+    return {(seed, state): ok for seed in seeds for state, ok in runs[seed].outcomes[r].items()}
+
+
+def round_difference(
+    a: dict[int, RunResult], ra: int, b: dict[int, RunResult], rb: int, seeds: list[int]
+) -> dict:
+    """Round ``ra`` of ``a`` minus round ``rb`` of ``b`` on ``seeds``: pooled over the paired trials and
+    over the per-seed differences."""
+    per_seed = {s: a[s].rows[ra]["success_rate"] - b[s].rows[rb]["success_rate"] for s in seeds}
+    return {
+        "round": ra,
+        "seeds": seeds,
+        "pooled": paired_difference(pooled(a, ra, seeds), pooled(b, rb, seeds)).as_dict(),
+        "over_seeds": t_interval(list(per_seed.values()), DIFFERENCE).as_dict(),
+        "per_seed": per_seed,
+    }
+
+
+def rounds_of(runs: dict[int, RunResult], seeds: list[int]) -> int:
+    return min(len(runs[s].rows) for s in seeds)
 
 
 def paired(a: dict[int, RunResult], b: dict[int, RunResult]) -> list[dict]:
-    """Per round, a - b: pooled over the paired trials of the seeds both have, and over seeds."""
+    """Per round, a - b on the seeds both have."""
     seeds = sorted(set(a) & set(b))
     if not seeds:
         return []
-    rounds = min(len(runs[s].rows) for runs in (a, b) for s in seeds)
-    out = []
-    for r in range(rounds):
-        both_a, both_b = {s: a[s] for s in seeds}, {s: b[s] for s in seeds}
-        per_seed = {s: a[s].rows[r]["success_rate"] - b[s].rows[r]["success_rate"] for s in seeds}
-        out.append(
-            {
-                "round": r,
-                "seeds": seeds,
-                "pooled": paired_difference(pooled(both_a, r), pooled(both_b, r)).as_dict(),
-                "over_seeds": t_interval(list(per_seed.values()), DIFFERENCE).as_dict(),
-                "per_seed": per_seed,
-            }
-        )
-    return out
+    rounds = min(rounds_of(a, seeds), rounds_of(b, seeds))
+    return [round_difference(a, r, b, r, seeds) for r in range(rounds)]
+
+
+def gain(runs: dict[int, RunResult]) -> list[dict]:
+    """Per round r >= 1, the policy after round r minus the same run's pi_1 (round 0): whether a
+    method improves on where it started (docs/study.md, "Statistics")."""
+    seeds = sorted(runs)
+    rounds = rounds_of(runs, seeds) if seeds else 0
+    return [round_difference(runs, r, runs, 0, seeds) for r in range(1, rounds)]
 
 
 def methods_summary(runs: dict[str, dict[int, RunResult]]) -> dict:
@@ -175,7 +189,8 @@ def methods_summary(runs: dict[str, dict[int, RunResult]]) -> dict:
     differences = {
         f"sirius-{m}": paired(sirius, by_seed) for m, by_seed in runs.items() if m != Method.SIRIUS
     }
-    return {"per_method": summary, "paired": differences}
+    gains = {method: gain(by_seed) for method, by_seed in runs.items()}
+    return {"per_method": summary, "paired": differences, "gain_over_pi_1": gains}
 
 
 def variant_row(name: str, info: dict, reference: tuple[str, Outcomes] | None) -> dict:
@@ -252,6 +267,22 @@ def table(headers: list[str], rows: list[list[str]]) -> list[str]:
     ]
 
 
+def difference_table(first: str, differences: dict[str, list[dict]]) -> list[str]:
+    """One row per name and round of ``round_difference`` entries: pooled, over seeds, per seed."""
+    rows = [
+        [
+            name,
+            str(e["round"]),
+            estimate_text(e["pooled"]),
+            estimate_text(e["over_seeds"]),
+            seeds_text(e["per_seed"]),
+        ]
+        for name, entries in differences.items()
+        for e in entries
+    ]
+    return table([first, "round", "pooled trials", "over seeds", "per seed"], rows)
+
+
 def methods_markdown(methods: dict) -> list[str]:
     lines = [
         "## Methods over rounds",
@@ -274,18 +305,15 @@ def methods_markdown(methods: dict) -> list[str]:
         "per-seed differences.",
         "",
     ]
-    rows = [
-        [
-            name,
-            str(e["round"]),
-            estimate_text(e["pooled"]),
-            estimate_text(e["over_seeds"]),
-            seeds_text(e["per_seed"]),
-        ]
-        for name, entries in methods["paired"].items()
-        for e in entries
+    lines += difference_table("difference", methods["paired"])
+    lines += [
+        "### Gain over pi_1",
+        "",
+        "Each method's policy after round r minus the pi_1 of the same seed (its round 0: the shared warm "
+        "start, or IQL's own), on the same initial states.",
+        "",
     ]
-    lines += table(["difference", "round", "pooled trials", "over seeds", "per seed"], rows)
+    lines += difference_table("method", methods["gain_over_pi_1"])
     lines += [
         "### Workload",
         "",
