@@ -251,7 +251,9 @@ def test_an_expert_left_with_a_locked_arm_recovers(nut):
     assert frames[-1]["success"] and trace.horizon_holder is None
 
 
-def test_a_badly_held_nut_is_taken_over_set_down_and_grasped_again(nut):
+def test_a_badly_held_nut_is_taken_over_grasped_again_and_handed_back():
+    # 500 frames: at 400 the regrasp ends with too little time left to hand back (a keep)
+    nut = RobosuiteEnv(task="NutAssemblySquare", horizon=500, terminate_on_success=False)
     robot = make_expert("NutAssemblySquare")
     robot.reset(0)
     held = []
@@ -266,10 +268,20 @@ def test_a_badly_held_nut_is_taken_over_set_down_and_grasped_again(nut):
 
     op = operator(nut)
     frames = run_team(nut, op, grasps_then_tilts, seed=0)
-    (takeover,) = op.trace().takeovers
-    assert takeover.reason == "bad_grasp"
-    assert "set_down" in {f["phase"] for f in frames[takeover.frame :]} and op.expert.regrasps == 1
-    assert frames[-1]["success"]
+    trace = op.trace()
+    first, handback = trace.takeovers[0], trace.handbacks[0]
+    # a bad grasp is a failure of the grasp (bottleneck 0), though the nut was held (stage 1)
+    assert first.reason == "bad_grasp" and first.stage == 1 and first.bottleneck == 0 and first.hold is None
+    during = frames[first.frame : handback.frame]
+    assert "set_down" in {f["phase"] for f in during} and op.expert.regrasps == 1
+    # handed back only once the new grasp has held stable_frames, not while the nut was let go
+    last_backtrack = max(i for i, f in enumerate(during) if f["phase"] in op.expert.alarm_phases)
+    assert handback.frame - (first.frame + last_backtrack) > op.config.stable_frames
+    assert all(f["stage"] >= 1 for f in frames[handback.frame - op.config.stable_frames : handback.frame])
+    # the robot then idles with the nut: the next takeover is at the insertion, held to the end
+    second = trace.takeovers[1]
+    assert second.frame > handback.frame and second.bottleneck == 1 and second.hold == "final_bottleneck"
+    assert len(trace.takeovers) == 2 and frames[-1]["success"] and trace.horizon_holder is None
 
 
 def test_the_trace_says_who_held_control_when_the_horizon_hit():

@@ -22,7 +22,10 @@ and the clock:
   (``handback_slack_frames`` beyond the clock's threshold), and never at the last bottleneck (the task
   itself: it never leaves the success hold to the robot). Cleared without that time to spare, it
   keeps control to the end and logs a ``keep``. The ``max_failures``-th takeover at the
-  same bottleneck keeps control to the end.
+  same bottleneck keeps control to the end. A held object dropped or held so badly that the expert
+  grasps it again is a failure of the grasp, whatever the stage: that takeover counts at the grasp
+  bottleneck, and the operator hands back once its own new grasp has held (a person fixes the grasp,
+  then lets the robot carry on). Nothing counts as cleared while the expert backtracks.
 * *Stuck*: while in control, if its own expert makes no progress for ``stuck_frames`` frames while
   the arm hardly moves (jammed: a pose it cannot reach), or for ``stuck_loop_frames`` however it
   moves (a grasp that keeps missing), or finds the arm outstretched where the task does not need
@@ -63,6 +66,7 @@ from lerobot_sirius.teleop.operator_trace import (
 TIME_SHORT = "time_short"
 FINAL_BOTTLENECK = "final_bottleneck"
 REPEAT_FAILURE = "repeat_failure"
+DROPPED = "dropped"
 
 
 @TeleoperatorConfig.register_subclass("simulated")
@@ -252,7 +256,7 @@ class SimulatedOperator(GatedTeleoperator):
         """Why the robot is in trouble at this frame, or None."""
         watch = self.watch
         if watch.peak_stage > 0 and stage == 0:
-            return "dropped"
+            return DROPPED
         if self.expert.phase in self.expert.alarm_phases:
             return self.expert.alarm_phases[self.expert.phase]
         if watch.frame - watch.improved_at >= self.config.no_progress_frames:
@@ -286,12 +290,20 @@ class SimulatedOperator(GatedTeleoperator):
         if watch.frame - watch.trouble_since >= self.config.reaction_frames:
             self._take_over(stage)
 
+    def failed_stage(self, stage: int) -> int:
+        """The stage whose bottleneck a takeover at ``stage`` for ``self.reason`` is a failure of: for a
+        grasp failure (dropped, or held badly), the stage below the last milestone reached."""
+        grasp_failures = {DROPPED, *self.expert.alarm_phases.values()}
+        reached = [m for m in self.expert.milestones if m <= stage]
+        return reached[-1] - 1 if self.reason in grasp_failures and reached else stage
+
     def _take_over(self, stage: int, hold: str | None = None) -> None:
         watch, expert = self.watch, self.expert
-        bottleneck = expert.bottleneck(stage)
+        failed = self.failed_stage(stage)
+        bottleneck = expert.bottleneck(failed)
         watch.failures[bottleneck] = watch.failures.get(bottleneck, 0) + 1
         final = len(expert.stages) - 1
-        later = [m for m in expert.milestones if m > stage]
+        later = [m for m in expert.milestones if m > failed]
         watch.handback_stage = later[0] if later else final
         if hold is None and watch.handback_stage >= final:
             hold = FINAL_BOTTLENECK
@@ -343,13 +355,14 @@ class SimulatedOperator(GatedTeleoperator):
         watch = self.watch
         if watch.hold is not None:
             return
-        if stage < watch.handback_stage or stage >= len(self.expert.stages) - 1:
+        cleared = watch.handback_stage <= stage < len(self.expert.stages) - 1
+        if not cleared or self.expert.backtracking:
             watch.cleared_since = None
             return
         if watch.cleared_since is None:
             watch.cleared_since = watch.frame
         stable = watch.frame - watch.cleared_since >= self.config.stable_frames
-        calm = self.expert.phase not in self.expert.critical_phases and not self.expert.backtracking
+        calm = self.expert.phase not in self.expert.critical_phases
         if not (stable and calm):
             return
         if self.time_left() <= self.clock_threshold() + self.config.handback_slack_frames:
