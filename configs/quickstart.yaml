@@ -1,12 +1,13 @@
 # README main job: NutAssemblySquare, low-dim observations, simulated operator, cpu preset.
-# Warm start from 30 scripted demonstrations, then 3 rounds under the protocol of the paper's
+# Warm start from 30 scripted demonstrations, then 2 rounds under the protocol of the paper's
 # experiments: round r is deployed with pi_r until its INTV frames reach a third of the demo frames,
 # then pi_(r+1) is trained from scratch on the memory. Failed team episodes are dropped and counted.
-# Every policy trains 4000 steps and is evaluated alone on 50 seeded trials.
-# Settings chosen from warm-start figures only (docs/benchmarks.md, "warm-start calibration"):
-# 30 demos gave pi_1 0.28 (2000 steps) and 0.30 (4000 steps) on 50 trials; 50 demos gave 0.10 / 0.16.
+# Every policy trains 4000 steps at batch 64 and is evaluated alone on 50 seeded trials.
+# Settings chosen from warm-start and round-1 figures only (docs/benchmarks.md, "Sixth session"):
+# batch 64 gave pi_1 0.30 on 50 trials (batch 16: 0.20); at batch 64 a policy trains in about 6 min
+# on this 2-core CPU, so 2 rounds, not 3, keep the job near 30 minutes.
 output_dir: outputs/rounds/quickstart
-rounds: 3
+rounds: 2
 method: sirius
 protocol: rounds
 env:
@@ -29,9 +30,14 @@ memory:
   strategy: lfi
 train:
   steps: 4000
-  batch_size: 16
+  # 64 rather than 16: four times the samples per policy put pi_1 of 30 demos at 0.30-0.32 on 50
+  # trials, where batch 16 gave 0.08-0.20 (docs/benchmarks.md, "Fifth session").
+  batch_size: 64
   save_freq: 2000
   log_freq: 1000
+# Under the round protocol nothing runs beside training, so it may use both cores of a 2-core CPU
+# (the evaluation workers take one thread each).
+torch_threads: 2
 eval:
   checkpoints: last
   n_episodes: 50

@@ -1,5 +1,6 @@
-# The README main job (configs/quickstart.yaml) with LeRobot's ACT in place of bc_rnn: the same task,
-# operator, demos, protocol, training steps and evaluation; only the policy differs. ACT is shrunk to
+# The README main job as it was measured with ACT (configs/quickstart.yaml before its sixth-session
+# recalibration: 3 rounds, batch 16) with LeRobot's ACT in place of bc_rnn: the same task, operator,
+# demos, protocol, training steps and evaluation; only the policy differs. ACT is shrunk to
 # train on a 2-core CPU (LeRobot's defaults: dim_model 512, 4 encoder layers, chunk 100), plans a
 # 20-step chunk (1 s at 20 Hz) and executes 10 steps of it before planning again; its queue is dropped
 # whenever the operator takes over or hands back. lr 1e-4 (LeRobot's ACT default 1e-5 is meant for
