@@ -24,7 +24,8 @@ from lerobot_sirius.errors import SiriusDataError
 
 CONFIG_FILE = "config.json"
 # Policies whose state is a recurrent memory of the whole episode (they are stepped every frame, the
-# operator's included); every other policy's state is a queue of planned actions (see ``replan``).
+# operator's included); every other policy's state is a queue of planned actions (see
+# ``drop_queued_actions``).
 RECURRENT_TYPES = ("bc_rnn",)
 
 
@@ -87,11 +88,16 @@ class LoadedPolicy:
         self.preprocessor.reset()
         self.postprocessor.reset()
 
-    def replan(self) -> None:
-        """Control changed hands: drop the actions an action-chunking policy (ACT, Diffusion, ...) still
-        has queued, planned for a state that no longer holds, so that its next proposal is planned from
-        the current observation. A recurrent policy keeps its state."""
-        if self.config.type not in RECURRENT_TYPES:
+    @property
+    def recurrent(self) -> bool:
+        """Whether the policy carries a recurrent state over the episode (stepped exactly once a frame)."""
+        return self.config.type in RECURRENT_TYPES
+
+    def drop_queued_actions(self) -> None:
+        """Control changed hands: an action-chunking policy (ACT, Diffusion, ...) forgets the actions it
+        still has queued, planned for a state that no longer holds, so its next proposal is planned from
+        the observation it is given then. A recurrent policy keeps its state."""
+        if not self.recurrent:
             self.policy.reset()
 
     def propose(

@@ -179,21 +179,28 @@ def saved_lift_act(path: Path) -> Path:
     return path
 
 
-def test_a_deployed_act_replans_at_every_takeover_and_hand_back(tmp_path, monkeypatch):
+def test_a_deployed_act_drops_its_plan_once_at_a_takeover_and_plans_once_at_the_hand_back(tmp_path,
+                                                                                           monkeypatch):
     from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
     from lerobot_sirius.recording import RecordConfig, record
     from lerobot_sirius.recording.config import RecordDatasetConfig
     from lerobot_sirius.references import PolicyRef
     from lerobot_sirius.testing.fakes import ScriptedOperatorConfig
 
-    queued = []  # actions still queued each time the robot's policy is asked for one
-    select_action = ACTPolicy.select_action
+    queued, events = [], []  # actions still queued each time the policy is asked; asks and flushes
+    select_action, reset = ACTPolicy.select_action, ACTPolicy.reset
 
-    def spy(self, batch, *args, **kwargs):
+    def asked(self, batch, *args, **kwargs):
         queued.append(len(self._action_queue))
+        events.append("ask")
         return select_action(self, batch, *args, **kwargs)
 
-    monkeypatch.setattr(ACTPolicy, "select_action", spy)
+    def flushed(self):
+        events.append("flush")
+        return reset(self)
+
+    monkeypatch.setattr(ACTPolicy, "select_action", asked)
+    monkeypatch.setattr(ACTPolicy, "reset", flushed)
     takeover = ScriptedOperatorConfig(takeovers=[(5, 12)], action=(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0))
     cfg = RecordConfig(
         env=RobosuiteEnvConfig(task="Lift", episode_length=20, render_mode=None),
@@ -204,9 +211,8 @@ def test_a_deployed_act_replans_at_every_takeover_and_hand_back(tmp_path, monkey
     )
     summary = record(cfg)
     assert summary["episodes_saved"] == 1
-    # frames 0-4 robot (plan at 0), 5 the takeover, 6-11 operator, 12 hand-back (asked twice), 13-19
-    assert len(queued) == 21
-    assert queued[0] == 0 and queued[1:6] == [7, 6, 5, 4, 3]
-    assert queued[6] == 0  # the first step after the takeover plans afresh
-    assert queued[13] == 0  # the hand-back's second proposal, from the current observation
-    assert queued[14:] == [7, 6, 5, 4, 3, 2, 1]
+    # frames 0-4 robot (plan at 0), 5 the takeover (asked, then flushed), 6-11 the operator's (not
+    # asked), 12 the hand-back (asked once, plans from its own observation), 13-19 the new plan
+    assert queued == [0, 7, 6, 5, 4, 3, 0, 7, 6, 5, 4, 3, 2, 1]
+    start = events.index("ask")
+    assert events[start:] == ["ask"] * 6 + ["flush"] + ["ask"] * 8  # one flush per intervention

@@ -178,6 +178,28 @@ def test_deployment_labels_robot_intv_and_preintv(tmp_path, weak_policy):
     assert logged.num_rows == classes.size
 
 
+def test_the_recurrent_state_steps_once_a_frame_through_takeovers_and_hand_backs(tmp_path, weak_policy,
+                                                                                 monkeypatch):
+    """bc_rnn's LSTM follows the episode one step per frame, the operator's and the hand-back's
+    included, so its reset every seq_length steps stays on the frames training saw."""
+    steps = []  # the policy's step counter after each time it is asked
+    select_action = BCRNNPolicy.select_action
+
+    def counted(self, batch, *args, **kwargs):
+        action = select_action(self, batch, *args, **kwargs)
+        steps.append(self._steps)
+        return action
+
+    monkeypatch.setattr(BCRNNPolicy, "select_action", counted)
+    takeover = ScriptedOperatorConfig(takeovers=[(3, 6), (9, 12)], action=(0.0,) * 6 + (-1.0,))
+    summary = run(tmp_path / "round1", robot=lift_robot(horizon=20), teleop=takeover, policy=weak_policy,
+                  dataset_round=1, dataset_num_episodes=1, dataset_keep_failed=True)  # fmt: skip
+    assert summary["episodes_saved"] == 1
+    classes = classes_of(tmp_path / "round1")[0]
+    assert (classes == DataClass.INTV).sum() == 6 and len(classes) == 20
+    assert steps == list(range(1, 21))
+
+
 def test_a_deployment_depends_on_its_seed_only(tmp_path, weak_policy):
     """The policy's sampling is seeded per episode: whatever ran before, the same seed records the same
     actions (methods deploying the same policy then record the same round)."""

@@ -2,12 +2,15 @@
 
 One loop drives every robot through LeRobot's ``Robot`` interface; simulation is a ``RobosuiteRobot``
 (built from ``--env.*`` the gym way, or from ``--robot.type=robosuite_sim``), so tests run the same
-code path as a real arm. Each step: observe, let the policy propose (it is stepped even while the
-operator drives, so its recurrent state follows the episode), ask the operator whether they take
-over, act, record the frame with its class (DEMO without a policy; INTV or ROBOT with one). PREINTV is
-derived when the episode is saved. When control changes hands, an action-chunking policy drops its
-queued actions (``LoadedPolicy.replan``); at a hand-back it proposes again from the current
-observation, so the robot never executes a plan made before or during the intervention.
+code path as a real arm. Each step: observe, let the policy propose, ask the operator whether they
+take over, act, record the frame with its class (DEMO without a policy; INTV or ROBOT with one).
+PREINTV is derived when the episode is saved. A recurrent policy (``bc_rnn``) is stepped exactly once
+a frame, the operator's frames included, so its state follows the episode and its reset schedule
+holds; at a hand-back it acts on the proposal it already made from this frame. An action-chunking
+policy drops its queued actions when the operator takes over (``LoadedPolicy.drop_queued_actions``),
+is not asked while the operator drives (the operator is shown its last proposal), and at the
+hand-back plans once from the current observation, so the robot never executes a plan made before or
+during the intervention.
 ``record(cfg)`` is the Python entry point (the rounds command calls it); it returns a summary dict.
 """
 
@@ -268,15 +271,14 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
     if s.policy is not None:
         s.policy.reset(seed)
     horizon, streak, intv, any_success = s.horizon(), 0, 0, False
-    operator_active = False
+    operator_active, proposal = False, None
     for t in range(horizon):
         s.rate.start_step()
         with s.rate.phase("robot"):
             observation = s.robot.get_observation()
         with s.rate.phase("record"):
             obs_frame = build_dataset_frame(s.features, observation, OBS_STR)
-        proposal = None
-        if s.policy is not None:
+        if s.policy is not None and (s.policy.recurrent or not operator_active):
             with s.rate.phase("policy"):
                 proposal = s.policy.propose(obs_frame, s.task, s.robot.robot_type)
         with s.rate.phase("operator"):
@@ -284,8 +286,9 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
         if s.policy is not None and command.active != operator_active:
             operator_active = command.active
             with s.rate.phase("policy"):
-                s.policy.replan()
-                if not command.active:  # handed back: act on a plan from this observation
+                if operator_active:
+                    s.policy.drop_queued_actions()
+                elif not s.policy.recurrent:  # handed back: one plan, from this observation
                     proposal = s.policy.propose(obs_frame, s.task, s.robot.robot_type)
         action, data_class = choose_action(command, proposal, s.teleop, s.action_names)
         with s.rate.phase("robot"):

@@ -79,7 +79,9 @@ class GatedTeleoperator(Teleoperator, abc.ABC):
 
     @abc.abstractmethod
     def gate(self, observation: dict, robot_action: np.ndarray | None) -> OperatorCommand:
-        """Decide this step's control. ``robot_action`` is None when no policy runs (demonstrations)."""
+        """Decide this step's control. ``robot_action`` is the policy's latest proposal, None when no
+        policy runs (demonstrations). While the operator holds control an action-chunking policy is not
+        asked, so it is then the proposal of the frame they took over: decide hand-backs without it."""
 
     def observe_features(self, features: dict[str, dict]) -> None:
         """Shown the dataset features before the first episode (default: not needed)."""
