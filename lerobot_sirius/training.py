@@ -363,6 +363,7 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
     out = resolve_output_dir(cfg)
     with loading_checkpoint(out, cfg.resume):
         policy_cfg = build_policy_config(cfg, out)
+    cfg = dataclasses.replace(cfg, weighting=cfg.weighting.resolved(learns_from_rewards(policy_cfg)))
     device = torch.device(policy_cfg.device)
     processes = PartialState(cpu=device.type == "cpu")
     if processes.num_processes > 1 and cfg.output_dir is None:
@@ -404,7 +405,7 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
     )
     sampler.set_start(step * cfg.batch_size)
     if accelerator.is_main_process:
-        log_weights(sampler, plan, root)
+        log_weights(sampler, plan, root, policy_cfg)
         logging.info(
             "processes: %d (batch %d per process, %d in all)",
             accelerator.num_processes,
@@ -434,7 +435,7 @@ def setup(cfg: TrainConfig) -> tuple[Run, int, int]:
         accelerator=accelerator,
         device=device,
         step=step,
-        rewards=frame_rewards(labels, policy_cfg.reward) if isinstance(policy_cfg, IQLConfig) else None,
+        rewards=frame_rewards(sampler.labels, policy_cfg.reward) if learns_from_rewards(policy_cfg) else None,
     )
     return run, kept_frames, len(plan.kept)
 
@@ -532,8 +533,13 @@ def run_steps(
     return checkpoint
 
 
-def log_weights(sampler: SiriusSampler, plan: MemoryPlan, root: Path) -> None:
-    """One line per class: frames, P(c), P*(c), w(c); and the memory view."""
+def learns_from_rewards(policy_cfg: PreTrainedConfig) -> bool:
+    """Whether the policy learns from per-frame rewards derived from the classes (``iql``)."""
+    return isinstance(policy_cfg, IQLConfig)
+
+
+def log_weights(sampler: SiriusSampler, plan: MemoryPlan, root: Path, policy_cfg: PreTrainedConfig) -> None:
+    """The memory view, the scheme, and one line per class: frames, P(c), P*(c), w(c)."""
     logging.info(
         "memory %s: %d episodes kept, %d evicted (strategy=%s)",
         root,
@@ -541,6 +547,8 @@ def log_weights(sampler: SiriusSampler, plan: MemoryPlan, root: Path) -> None:
         len(plan.evicted),
         plan.strategy,
     )
+    why = " (the classes reach it through its rewards)" if learns_from_rewards(policy_cfg) else ""
+    logging.info("weighting %s, mode %s%s", sampler.weighting.scheme, sampler.weighting.mode, why)
     for name, row in sampler.weights.as_dict().items():
         logging.info(
             "class %-8s frames=%-7d P=%.3f P*=%.3f w=%.3f",

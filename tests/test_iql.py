@@ -15,7 +15,7 @@ from lerobot_sirius.data.weighting import WeightingConfig
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.policies.iql.configuration_iql import IQLConfig
 from lerobot_sirius.testing.datasets import Episode, write_dataset
-from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
+from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, setup, train
 
 D, R, I, P = (int(c) for c in DataClass)
 STATE, ACTION = 3, 2
@@ -92,14 +92,49 @@ def test_iql_saves_loads_through_lerobots_factory_and_selects_actions(tmp_path):
     assert post(policy.select_action(pre({"observation.state": torch.zeros(STATE)}))).shape == (1, ACTION)
 
 
-def test_the_papers_defaults_and_sirius_weighting_is_refused(tmp_path):
+def test_the_papers_defaults_and_explicit_sirius_weighting_is_refused(tmp_path):
     paper = IQLConfig(preset="paper")
     assert paper.hidden_dims == [1024, 1024]
     assert (paper.expectile, paper.beta, paper.discount) == (0.75, 1.0, 0.99)
     assert paper.optimizer_lr == 1e-4 and paper.lr_decay_factor == 0.1
     root = rewarded_dataset(tmp_path / "ds")
     policy = IQLConfig(device="cpu", hidden_dims=[8, 8])
-    cfg = TrainConfig(dataset=TrainDatasetConfig(root=root), policy=policy, output_dir=tmp_path / "run",
-                      steps=1)
-    with pytest.raises(SiriusDataError, match=r"--policy.type=iql.*--weighting.scheme=uniform"):
-        train(cfg)
+    for scheme in ("sirius", "iwr"):
+        cfg = TrainConfig(dataset=TrainDatasetConfig(root=root), policy=policy, output_dir=tmp_path / scheme,
+                          weighting=WeightingConfig(scheme=scheme), steps=1)  # fmt: skip
+        with pytest.raises(SiriusDataError, match=r"--policy.type=iql.*--weighting.scheme=uniform"):
+            train(cfg)
+
+
+def test_iql_trains_with_uniform_sampling_by_default_and_says_so(tmp_path, capsys):
+    root = rewarded_dataset(tmp_path / "ds")
+    out = tmp_path / "run"
+    args = ["train", f"--dataset.root={root}", "--policy.type=iql", "--policy.device=cpu",
+            "--policy.push_to_hub=false", "--policy.hidden_dims=[8,8]", "--steps=2", "--batch_size=8",
+            "--save_freq=2", f"--output_dir={out}"]  # fmt: skip
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    said = [line for line in err.splitlines() if " weighting " in line]
+    uniform = "weighting uniform, mode sampler (the classes reach it through its rewards)"
+    assert len(said) == 1 and said[0].endswith(uniform)
+    shares = [line for line in err.splitlines() if " class intv " in line]
+    assert len(shares) == 1 and shares[0].endswith("w=1.000")
+
+
+def test_rewards_follow_the_relabelled_preintv_window(tmp_path):
+    """--weighting.preintv_frames re-derives PREINTV once, for the sampler and the rewards alike."""
+    root = rewarded_dataset(tmp_path / "ds")  # recorded with PREINTV = the 15 frames before each INTV
+    policy = IQLConfig(device="cpu", hidden_dims=[8, 8])
+    rewards = {}
+    for window in (None, 30):
+        cfg = TrainConfig(dataset=TrainDatasetConfig(root=root), policy=policy, steps=1,
+                          output_dir=tmp_path / f"run_{window}",
+                          weighting=WeightingConfig(preintv_frames=window))  # fmt: skip
+        run, _, _ = setup(cfg)
+        labels = run.sampler.labels
+        np.testing.assert_array_equal(run.rewards[labels.index], frame_rewards(labels, policy.reward))
+        rewards[window] = run.rewards[labels.index].reshape(6, 40)
+    np.testing.assert_array_equal(rewards[None][:, :15], 0.0)
+    np.testing.assert_array_equal(rewards[None][:, 15:30], -0.25)
+    np.testing.assert_array_equal(rewards[30][:, :30], -0.25)
+    np.testing.assert_array_equal(rewards[30][:, 30:], 0.25)

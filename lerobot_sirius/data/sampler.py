@@ -65,7 +65,11 @@ class SiriusSampler(Sampler[int]):
     ) -> None:
         if seq_length < 1:
             raise SiriusDataError(f"seq_length must be >= 1, got {seq_length}")
+        weighting = weighting.resolved()
         labels = relabel(labels, weighting)
+        # The labels training weighs (PREINTV re-derived, classes moved to ROBOT): the one relabelling
+        # that every consumer of the run's classes uses (the sampler, and an offline-RL policy's rewards).
+        self.labels = labels
         self.weighting = weighting
         self.mode = Mode(weighting.mode)
         self.seq_length = seq_length

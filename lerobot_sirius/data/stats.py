@@ -7,7 +7,7 @@ shares of the draws are shown next to the targets.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
 from lerobot_sirius.data.labels import CLASS_LABELS
@@ -72,6 +72,7 @@ def compute_stats(cfg: StatsConfig) -> dict:
     """The full ``stats`` report as a JSON-ready dict."""
     root = cfg.dataset.resolve_root()
     labels = read_labels(root)
+    cfg = replace(cfg, weighting=cfg.weighting.resolved())
     report = {"dataset": str(root), "scheme": cfg.weighting.scheme, **summarize(labels, cfg.weighting)}
     by_round = workload_by_round(EpisodeTable.from_labels(labels))
     report["rounds"] = {

@@ -16,7 +16,7 @@ renormalised; a memory with one class only (e.g. only DEMO) gets w = 1. Absent c
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 
 import numpy as np
@@ -43,7 +43,9 @@ class Mode(StrEnum):
 class WeightingConfig:
     """``--weighting.*`` flags."""
 
-    scheme: str = Scheme.SIRIUS.value
+    # None: the policy's own, sirius for every policy but one that learns from the labels' rewards
+    # instead of weights (iql), which samples uniformly (see ``resolved``).
+    scheme: str | None = None
     mode: str = Mode.SAMPLER.value
     # Target share of intervention frames (the paper's P*(intv)).
     p_intv: float = 0.5
@@ -56,7 +58,8 @@ class WeightingConfig:
     as_robot: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        check_choice(self.scheme, list(Scheme), "--weighting.scheme")
+        if self.scheme is not None:
+            check_choice(self.scheme, list(Scheme), "--weighting.scheme")
         for name in self.as_robot:
             check_choice(
                 name, [c for c in CLASS_LABELS if c != DataClass.ROBOT.label], "--weighting.as_robot"
@@ -70,6 +73,14 @@ class WeightingConfig:
             raise SiriusDataError("--weighting.p_intv + --weighting.p_preintv must not exceed 1")
         if self.preintv_frames is not None and self.preintv_frames < 0:
             raise SiriusDataError(f"--weighting.preintv_frames={self.preintv_frames} must be >= 0")
+
+    def resolved(self, learns_from_rewards: bool = False) -> WeightingConfig:
+        """This config with its scheme chosen: the one given, else ``uniform`` for a policy that learns
+        from rewards (the classes reach it through them) and ``sirius`` for any other."""
+        if self.scheme is not None:
+            return self
+        scheme = Scheme.UNIFORM if learns_from_rewards else Scheme.SIRIUS
+        return replace(self, scheme=scheme.value)
 
 
 @dataclass(frozen=True)
@@ -138,7 +149,7 @@ def target_shares(counts: np.ndarray, cfg: WeightingConfig) -> np.ndarray:
         return np.zeros(NUM_CLASSES)
     share = counts / total
     present = counts > 0
-    scheme = Scheme(cfg.scheme)
+    scheme = Scheme(cfg.resolved().scheme)
     if scheme is Scheme.UNIFORM:
         return share
     target = np.zeros(NUM_CLASSES)
