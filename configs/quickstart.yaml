@@ -42,3 +42,10 @@ eval:
   checkpoints: last
   n_episodes: 50
   n_workers: 2
+# The banner's run-time estimate at this config's batch (64) and threads (2), from the measured
+# quickstart (docs/benchmarks.md, "Recalibrated quickstart (sixth session)"): 768 k training windows
+# in 1015 s, and 50-trial evaluations of about 124 s on 2 workers (5 s per episode of the estimate's
+# 200 frames). The estimate guesses half of deployment.max_episodes per round, more than were needed.
+pace:
+  env_steps_per_s: 40
+  train_samples_per_s: 750

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -211,6 +212,15 @@ def test_the_run_time_estimate_counts_training_windows_not_steps():
     training = (cfg.rounds + 1) * cfg.train.steps * 8 / cfg.pace.train_samples_per_s / 60
     assert training > 0 and wider - base == pytest.approx(3 * training)
     assert f"expected run time: about {base:.0f} min" in banner(cfg)
+
+
+def test_the_quickstart_banner_estimate_is_within_a_quarter_of_the_time_the_readme_states():
+    readme = (CONFIG.parents[1] / "README.md").read_text()
+    stated = float(re.search(r"\(measured ([\d.]+) min on a 2-core CPU", readme).group(1))
+    cfg = parse_args([f"--config_path={CONFIG.parent / 'quickstart.yaml'}"])
+    estimate = cfg.estimated_minutes()
+    assert abs(estimate - stated) <= 0.25 * stated, (estimate, stated)
+    assert f"expected run time: about {estimate:.0f} min on a 2-core CPU" in banner(cfg)
 
 
 def test_rerun_of_a_finished_run_redoes_nothing(finished_run):

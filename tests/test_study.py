@@ -287,7 +287,10 @@ def test_cpu_study_builds_every_stage_and_states_its_cost(capsys):
     code = main(["study", f"--config_path={config}", "--output_dir=/nonexistent/x", "--dry_run"])
     out = capsys.readouterr().out
     hours = float(re.search(r"expected run time of the 39 stages to run: about ([\d.]+) h", out).group(1))
-    assert code == 0 and "39 stages" in out and 5 <= hours <= 9, out  # docs/results.md: about 7 h measured
+    # the archive's stage markers hold each stage's measured wall time (two stages side by side)
+    markers = (REPO / "docs" / "results" / "archive" / "stages").glob("*.json")
+    measured = sum(json.loads(m.read_text())["wall_s"] for m in markers) / 3600 / 2
+    assert code == 0 and "39 stages" in out and abs(hours - measured) <= 0.25 * measured, (hours, measured)
     assert "methods: 0.14 on 150 paired trials, 0.26 over 3 seeds" in out
 
 
