@@ -31,6 +31,9 @@ COMMANDS: dict[str, str] = {
 # Commands whose module name differs from the command (``import`` is a Python keyword).
 MODULES: dict[str, str] = {"import": "import_demos"}
 
+# Commands that print their own progress (banner, bars, a line per stage, a table): their console shows
+# warnings and errors, not the INFO logs of the steps they run (docs/architecture.md, "Console").
+QUIET_COMMANDS = ("rounds",)
 # Boolean switches that may be given bare (``--json``) as well as draccus-style (``--json=true``).
 BARE_SWITCHES = ("--json", "--resume", "--serve", "--dry_run", "--report_only")
 GLOBAL_FLAGS = "  --verbose  show the third-party notes the commands hide, and debug logs"
@@ -62,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     if name not in COMMANDS:
         print(f"lerobot-sirius: unknown command {name!r}\n\n{usage()}", file=sys.stderr)
         return 2
-    setup_console(verbose)
+    setup_console(verbose, quiet=name in QUIET_COMMANDS)
     module = importlib.import_module(f"lerobot_sirius.commands.{MODULES.get(name, name)}")
     try:
         with stop_on_signals():

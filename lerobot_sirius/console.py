@@ -13,17 +13,31 @@ them back (and LeRobot's debug logs) for debugging:
   observable: it logs the exception before raising its own, and the command prints the one stop line.
 
 Messages that are not on these lists are never dropped.
+
+A command that prints its own progress (``rounds``: banner, progress bars, one line per stage, the
+final table) runs ``quiet``: the console shows warnings and errors only, and what LeRobot prints or
+draws while loading weights or rewriting datasets (``third_party_output``) goes to the debug log.
+Processes a command spawns (evaluation workers, parallel stages) take the same settings
+(``inherit_console``, through the environment). ``--verbose`` shows everything.
 """
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
+import os
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 from lerobot.utils.utils import init_logging
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 VERBOSE_FLAG = "--verbose"
+# How the command that started this process set up its console, for the processes it spawns.
+CONSOLE_ENV = "LEROBOT_SIRIUS_CONSOLE"
+VERBOSE, QUIET, NORMAL = "verbose", "quiet", "normal"
 
 
 @dataclass(frozen=True)
@@ -71,9 +85,11 @@ def split_verbose(argv: list[str]) -> tuple[list[str], bool]:
     return [a for a in argv if not a.startswith(VERBOSE_FLAG)], verbose
 
 
-def setup_console(verbose: bool = False) -> None:
-    """LeRobot's console logging (INFO, or DEBUG with ``verbose``), minus the known noise unless verbose."""
-    init_logging(console_level="DEBUG" if verbose else "INFO")
+def setup_console(verbose: bool = False, quiet: bool = False) -> None:
+    """LeRobot's console logging (INFO; WARNING when ``quiet``; DEBUG with ``verbose``), minus the known
+    noise unless verbose. Spawned processes find the settings in ``CONSOLE_ENV``."""
+    os.environ[CONSOLE_ENV] = VERBOSE if verbose else QUIET if quiet else NORMAL
+    init_logging(console_level="DEBUG" if verbose else "WARNING" if quiet else "INFO")
     if verbose:
         return
     by_logger: dict[str, list[str]] = {}
@@ -85,3 +101,47 @@ def setup_console(verbose: bool = False) -> None:
             logger.addFilter(DropKnownNoise(tuple(prefixes)))
     for category, message in KNOWN_WARNINGS:
         warnings.filterwarnings("ignore", message=message, category=category)
+
+
+def is_quiet() -> bool:
+    """Whether this process's command prints its own progress (see ``setup_console``)."""
+    return os.environ.get(CONSOLE_ENV) == QUIET
+
+
+def inherit_console() -> None:
+    """A spawned worker: the console of the command that started it (the default one otherwise)."""
+    mode = os.environ.get(CONSOLE_ENV, NORMAL)
+    setup_console(verbose=mode == VERBOSE, quiet=mode == QUIET)
+
+
+@contextlib.contextmanager
+def logs_above_progress_bars() -> Iterator[None]:
+    """Console logs printed above tqdm's bars instead of through them (tqdm's own redirect), at the
+    console's level: tqdm's replacement handlers start at level 0, which would let INFO reach a quiet
+    console."""
+    root = logging.getLogger()
+    before = set(root.handlers)
+    console = [h.level for h in before if isinstance(h, logging.StreamHandler)]
+    with logging_redirect_tqdm():
+        for handler in set(root.handlers) - before:
+            handler.setLevel(min(console, default=logging.NOTSET))
+        yield
+
+
+@contextlib.contextmanager
+def third_party_output(source: str) -> Iterator[None]:
+    """What a library prints or draws (notes, progress bars) inside the block: to the console with
+    ``--verbose``, else to the debug log of ``source``, line by line."""
+    if os.environ.get(CONSOLE_ENV) == VERBOSE:
+        yield
+        return
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            yield
+    finally:
+        logger = logging.getLogger(source)
+        for text in (out.getvalue(), err.getvalue()):
+            for line in text.replace("\r", "\n").splitlines():
+                if line.strip():
+                    logger.debug(line.rstrip())

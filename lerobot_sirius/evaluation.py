@@ -21,6 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
+from lerobot_sirius.console import inherit_console
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimEnvConfig
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.experts.style import ExpertStyleConfig
@@ -135,7 +136,9 @@ def _init_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
 
 
 def _init_pool_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
-    """A pool worker: the parent handles Ctrl-C and stops the pool; then build env and actor."""
+    """A pool worker: the parent's console and Ctrl-C handling (it stops the pool); then build env and
+    actor (robosuite's import-time notes come after the console is set up, so they are dropped)."""
+    inherit_console()
     worker_signals()
     _init_worker(env_cfg, policy)
 

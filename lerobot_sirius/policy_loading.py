@@ -8,8 +8,6 @@ Loading and inference are LeRobot's: ``PreTrainedConfig.from_pretrained``, the p
 
 from __future__ import annotations
 
-import contextlib
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +18,7 @@ from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from lerobot.utils.constants import ACTION
 from lerobot.utils.control_utils import predict_action
 
+from lerobot_sirius.console import third_party_output
 from lerobot_sirius.errors import SiriusDataError
 
 CONFIG_FILE = "config.json"
@@ -52,7 +51,7 @@ class LoadedPolicy:
         config.pretrained_path = path
         config.device = device
         self.config = config
-        with contextlib.redirect_stdout(sys.stderr):  # LeRobot prints while loading; keep stdout clean
+        with third_party_output("lerobot.policies"):  # LeRobot prints a note while loading weights
             self.policy = get_policy_class(config.type).from_pretrained(path, config=config)
         self.policy.eval()
         self.preprocessor, self.postprocessor = make_pre_post_processors(

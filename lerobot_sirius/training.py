@@ -65,8 +65,8 @@ from lerobot.utils.train_utils import (
 )
 from torch.optim.lr_scheduler import LRScheduler
 from tqdm import tqdm
-from tqdm.contrib.logging import logging_redirect_tqdm
 
+from lerobot_sirius.console import logs_above_progress_bars
 from lerobot_sirius.data.frames import EpisodeTable
 from lerobot_sirius.data.keys import LOSS_WEIGHT_KEY, REWARD_KEY
 from lerobot_sirius.data.labels import CLASS_LABELS
@@ -482,7 +482,7 @@ def train(cfg: TrainConfig) -> Path:
     batches = cycle(run.loader)
     progress = tqdm(total=cfg.steps, initial=run.step, desc="train", unit="step", disable=not main)
     checkpoint = last_checkpoint(run.out) if cfg.resume else None
-    with logging_redirect_tqdm():
+    with logs_above_progress_bars():
         try:
             checkpoint = run_steps(cfg, run, tracker, batches, progress, wandb_logger, checkpoint)
         finally:

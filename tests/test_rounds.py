@@ -223,6 +223,42 @@ def test_the_quickstart_banner_estimate_is_within_a_quarter_of_the_time_the_read
     assert f"expected run time: about {estimate:.0f} min on a 2-core CPU" in banner(cfg)
 
 
+def test_evaluation_files_name_checkpoints_relative_to_the_run(finished_run):
+    out, _ = finished_run
+    for k in (1, 2, 3):
+        report = json.loads((out / "eval" / f"policy_{k:03d}.json").read_text())["report"][0]
+        named = f"policies/policy_{k:03d}/checkpoints/last/pretrained_model"
+        assert report["checkpoint"] == report["policy"] == named
+        assert RunLayout(out).deployed_policy(k) == out / named
+    marker = json.loads((out / "stages" / "record_round_001.json").read_text())
+    assert marker["deployed_checkpoint"] == "policies/policy_001/checkpoints/last/pretrained_model"
+
+
+def test_the_console_is_banner_bars_a_line_per_stage_and_the_table(tmp_path):
+    """Evaluation workers print robosuite's import notes and LeRobot logs at INFO; without --verbose
+    none of it reaches the console, with it everything does."""
+    flags = ["--rounds=1", "--train.steps=20", "--eval.n_episodes=2", "--eval.n_workers=2", "--rerun=false"]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
+    quiet = subprocess.run(rounds_command(tmp_path / "quiet", *flags), capture_output=True, text=True,
+                           timeout=600, env=env)  # fmt: skip
+    assert quiet.returncode == 0, quiet.stderr[-3000:]
+    console = quiet.stdout + quiet.stderr.replace("\r", "\n")
+    noise = ("robosuite", "macro file", "Loading weights", "INFO ", "WARNING", "Controls:")
+    assert not [line for line in console.splitlines() if any(n in line for n in noise)]
+    stages = ["record_round_000", "memory_round_000", "train_policy_001", "eval_policy_001",
+              "record_round_001", "memory_round_001", "train_policy_002", "eval_policy_002"]  # fmt: skip
+    said = [line.split(":")[0] for line in quiet.stdout.splitlines() if ": " in line and line[0] != " "]
+    assert said[1:9] == stages, quiet.stdout
+    drawn = quiet.stderr.replace("\r", "\n").splitlines()
+    bars = {line.split(":")[0].strip() for line in drawn if line.strip()}
+    assert bars <= {"round 0", "round 1", "train", "eval episodes", "rollout"}, bars
+    verbose = subprocess.run(rounds_command(tmp_path / "verbose", *flags, "--verbose"), capture_output=True,
+                             text=True, timeout=600, env=env)  # fmt: skip
+    assert verbose.returncode == 0, verbose.stderr[-3000:]
+    shown = verbose.stdout + verbose.stderr
+    assert "No private macro file found" in shown and "Loading weights" in shown, shown[-3000:]
+
+
 def test_rerun_of_a_finished_run_redoes_nothing(finished_run):
     out, _ = finished_run
     stamps = {p: p.stat().st_mtime_ns for p in (out / "stages").iterdir()}

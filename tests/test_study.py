@@ -294,6 +294,15 @@ def test_cpu_study_builds_every_stage_and_states_its_cost(capsys):
     assert "methods: 0.14 on 150 paired trials, 0.26 over 3 seeds" in out
 
 
+def test_the_committed_archive_names_no_absolute_checkpoint_path():
+    evaluations = sorted((REPO / "docs" / "results" / "archive" / "runs").glob("*/eval/*.json"))
+    assert evaluations
+    for path in evaluations:
+        for entry in (e for part in ("selection", "report") for e in json.loads(path.read_text())[part]):
+            for key in ("checkpoint", "policy"):
+                assert not Path(entry[key]).is_absolute(), (path, key, entry[key])
+
+
 def test_paper_sized_study_builds_every_stage(capsys):
     code = main(
         [

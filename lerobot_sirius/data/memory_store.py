@@ -21,6 +21,7 @@ import pyarrow.parquet as pq
 from lerobot.datasets import dataset_tools
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from lerobot_sirius.console import third_party_output
 from lerobot_sirius.data.memory import MemoryConfig, MemoryPlan, plan_memory
 from lerobot_sirius.data.round_dataset import (
     check_episode_files,
@@ -52,7 +53,9 @@ def merge_rounds(roots: list[str | Path], output_root: str | Path, repo_id: str 
     if len(datasets) == 1:
         shutil.copytree(datasets[0].root, output_root)
     else:
-        dataset_tools.merge_datasets(datasets, repo_id or local_repo_id(output_root), output_dir=output_root)
+        with third_party_output("lerobot.datasets"):  # LeRobot draws a progress bar per pass
+            repo = repo_id or local_repo_id(output_root)
+            dataset_tools.merge_datasets(datasets, repo, output_dir=output_root)
         relocate_episode_metadata(output_root)
     return output_root
 
@@ -80,9 +83,10 @@ def materialize(
     if not plan.evicted:
         shutil.copytree(dataset.root, output_root)
     else:
-        dataset_tools.delete_episodes(
-            dataset, plan.evicted, output_dir=output_root, repo_id=repo_id or local_repo_id(output_root)
-        )
+        with third_party_output("lerobot.datasets"):
+            dataset_tools.delete_episodes(
+                dataset, plan.evicted, output_dir=output_root, repo_id=repo_id or local_repo_id(output_root)
+            )
     return output_root
 
 

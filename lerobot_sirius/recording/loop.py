@@ -34,6 +34,7 @@ from lerobot.utils.control_utils import init_keyboard_listener
 from tqdm import tqdm
 
 from lerobot_sirius.action_space import ACTION_NAMES
+from lerobot_sirius.console import is_quiet
 from lerobot_sirius.data.keys import HANDOVER_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
 from lerobot_sirius.data.round_dataset import read_labels
@@ -392,7 +393,11 @@ def session_keys(teleop: GatedTeleoperator) -> tuple[Any, dict[str, bool]]:
 
 
 def print_bindings(teleop: GatedTeleoperator, keyboard: bool) -> None:
+    """The controls, for a person at the robot; a command that prints its own progress leaves out a
+    list that would only say Ctrl-C (a simulated operator has no controls of its own)."""
     bindings = {**teleop.bindings(), **(KEYBOARD_BINDINGS if keyboard else {})}
+    if not bindings and is_quiet():
+        return
     bindings["Ctrl-C / SIGTERM"] = "stop now (the episode in progress is discarded)"
     width = max(map(len, bindings))
     print("Controls:\n" + "\n".join(f"  {k:<{width}}  {v}" for k, v in bindings.items()))

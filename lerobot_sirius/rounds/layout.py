@@ -61,11 +61,21 @@ class RunLayout:
         steps = sorted(p for p in (self.policy_run(k) / CHECKPOINTS_DIR).iterdir() if p.name.isdigit())
         return [p / PRETRAINED_MODEL_DIR for p in steps]
 
+    def relative(self, path: Path) -> str:
+        """``path`` as the run's own files name it: relative to the output folder when below it, so a
+        run's results stay valid when the folder is moved or archived."""
+        path = Path(path)
+        return str(path.relative_to(self.root)) if path.is_relative_to(self.root) else str(path)
+
+    def resolve(self, named: str) -> Path:
+        """A path named by :meth:`relative` (an absolute one, as older runs wrote, stays as it is)."""
+        return self.root / named
+
     def deployed_policy(self, k: int) -> Path:
         """The checkpoint of pi_k that its evaluation chose (the last one before it is evaluated)."""
         marker = self.marker(f"eval_policy_{k:03d}")
         if marker.is_file():
-            return Path(json.loads(marker.read_text())["deployed"])
+            return self.resolve(json.loads(marker.read_text())["deployed"])
         return self.policy(k)
 
     def eval_result(self, k: int) -> Path:

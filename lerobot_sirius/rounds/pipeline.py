@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from lerobot_sirius.console import inherit_console
 from lerobot_sirius.data.memory_store import merge_rounds
 from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.data.workload import workload
@@ -46,7 +47,9 @@ WORKER_STOP_S = 8.0
 
 
 def _stage_worker(fn: Callable, args: tuple) -> None:
-    """A spawned stage: SIGINT is left to the parent; an interruption exits with its code, quietly."""
+    """A spawned stage: the parent's console, SIGINT left to the parent; an interruption exits with its
+    code, quietly."""
+    inherit_console()
     worker_signals()
     try:
         fn(*args)

@@ -111,6 +111,21 @@ def record_config(
     return session_config(cfg, dataset, policy, stop=stop, seed=seed, outcomes_log=layout.outcomes(r))
 
 
+def finish(layout: RunLayout, stage: str, info: dict, outputs: list[Path], line: str) -> None:
+    """Mark ``stage`` finished and print its one console line."""
+    layout.finish(stage, info, outputs)
+    print(f"{stage}: {line}", flush=True)
+
+
+def round_line(info: dict) -> str:
+    """A finished round in a few words: episodes, INTV share, dropped failures, time."""
+    share = info["intv_frames"] / max(1, info["frames"])
+    return (
+        f"{info['episodes']} episodes ({info['frames']} frames, INTV {share:.2f}), "
+        f"{info['dropped_failed']} failed attempts dropped, {info['time_s']:.0f} s"
+    )
+
+
 def check_recording(summary: dict, stage: str) -> None:
     """A recording stopped by a signal interrupts the whole run (the round is not finished)."""
     if summary["stopped_by"] in EXIT_CODES:
@@ -158,7 +173,7 @@ def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
                 if recorded_episodes(root) < cfg.warm_start.num_demos:
                     raise SiriusDataError(f"round 0: recording stopped early ({summary['stopped_by']})")
         info = {**round_info(layout, 0), "time_s": time.perf_counter() - start}
-        layout.finish(stage, info, [root / "meta" / "info.json"])
+        finish(layout, stage, info, [root / "meta" / "info.json"], round_line(info))
 
 
 def deployment_target(cfg: RoundsConfig, layout: RunLayout) -> int | None:
@@ -196,17 +211,14 @@ def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, k: int) -> N
             check_recording(summary, stage)
             if not round_finished(cfg, root, target):
                 raise SiriusDataError(f"round {r}: recording stopped early ({summary['stopped_by']})")
-        layout.finish(
-            stage,
-            {
-                **round_info(layout, r),
-                "target_intv_frames": target,
-                "deployed_policy": f"policy_{k:03d}",
-                "deployed_checkpoint": str(policy),
-                "time_s": time.perf_counter() - start,
-            },
-            [root / "meta" / "info.json"],
-        )
+        info = {
+            **round_info(layout, r),
+            "target_intv_frames": target,
+            "deployed_policy": f"policy_{k:03d}",
+            "deployed_checkpoint": layout.relative(policy),
+            "time_s": time.perf_counter() - start,
+        }
+        finish(layout, stage, info, [root / "meta" / "info.json"], f"pi_{k}: {round_line(info)}")
 
 
 def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: RunLayout) -> None:
@@ -222,16 +234,13 @@ def ensure_memory(cfg: RoundsConfig, layout: RunLayout, r: int, rounds_root: Run
         plan = update_memory(sources, out, cfg.memory)
         labels = relabel(read_labels(out), cfg.weighting)
         weights = compute_weights(labels.trained_classes(), cfg.weighting)
-        layout.finish(
-            stage,
-            {
-                "episodes": len(plan.kept),
-                "frames": len(labels),
-                "evicted": len(plan.evicted),
-                "class_shares": {c: v["share"] for c, v in weights.as_dict().items()},
-            },
-            [out / "meta" / "info.json"],
+        shares = {c: v["share"] for c, v in weights.as_dict().items()}
+        info = {"episodes": len(plan.kept), "frames": len(labels), "evicted": len(plan.evicted),
+                "class_shares": shares}  # fmt: skip
+        line = f"{len(plan.kept)} episodes kept, {len(plan.evicted)} evicted, {len(labels)} frames (" + (
+            ", ".join(f"{c} {v:.2f}" for c, v in shares.items()) + ")"
         )
+        finish(layout, stage, info, [out / "meta" / "info.json"], line)
 
 
 def policy_config(cfg: RoundsConfig, layout: RunLayout, k: int) -> PreTrainedConfig:
@@ -262,7 +271,8 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         if k == 1 and cfg.warm_start.policy is not None:
             adopt_policy(cfg.warm_start.policy, run)
             info = {"steps": 0, "train_time_s": 0.0, "given": str(cfg.warm_start.policy)}
-            layout.finish(stage, info, [layout.policy(k) / "model.safetensors"])
+            finish(layout, stage, info, [layout.policy(k) / "model.safetensors"],
+                   f"given ({cfg.warm_start.policy})")  # fmt: skip
             return
         resume = (run / "checkpoints" / "last").is_dir()
         if run.exists() and not resume:
@@ -292,7 +302,8 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         else:
             train(train_cfg)
         info = {"steps": steps, "train_time_s": time.perf_counter() - start, "resumed": resume}
-        layout.finish(stage, info, [layout.policy(k) / "model.safetensors"])
+        line = f"{steps} steps at batch {cfg.train.batch_size}, {info['train_time_s']:.0f} s"
+        finish(layout, stage, info, [layout.policy(k) / "model.safetensors"], line)
 
 
 def launch_training(launcher: list[str], train_cfg: TrainConfig) -> None:
@@ -362,12 +373,15 @@ def select_checkpoints(cfg: RoundsConfig, layout: RunLayout, k: int) -> tuple[li
     if cfg.eval.checkpoints == CheckpointChoice.LAST:
         return [layout.policy(k)], []
     trials, seed = cfg.eval.selection_episodes, cfg.eval.selection_seed
-    scored = [
-        {"checkpoint": str(path), **evaluate_policy(cfg, path, trials, seed)}
-        for path in layout.checkpoints(k)
-    ]
+    scored = [checkpoint_result(layout, path, evaluate_policy(cfg, path, trials, seed))
+              for path in layout.checkpoints(k)]  # fmt: skip
     ranked = sorted(enumerate(scored), key=lambda item: (item[1]["success_rate"], item[0]), reverse=True)
-    return [Path(entry["checkpoint"]) for _, entry in ranked[: cfg.eval.top_k]], scored
+    return [layout.resolve(entry["checkpoint"]) for _, entry in ranked[: cfg.eval.top_k]], scored
+
+
+def checkpoint_result(layout: RunLayout, path: Path, result: dict) -> dict:
+    """One checkpoint's evaluation as the run's eval file keeps it: paths relative to the run."""
+    return {**result, "checkpoint": layout.relative(path), "policy": layout.relative(path)}
 
 
 def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
@@ -381,7 +395,7 @@ def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
     with layout.running(stage):
         chosen, selection = select_checkpoints(cfg, layout, k)
         reports = [
-            {"checkpoint": str(path), **evaluate_policy(cfg, path, cfg.eval.n_episodes, cfg.eval.seed)}
+            checkpoint_result(layout, path, evaluate_policy(cfg, path, cfg.eval.n_episodes, cfg.eval.seed))
             for path in chosen
         ]
         best = reports[0]
@@ -390,18 +404,17 @@ def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         path = layout.eval_result(k)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(path, json.dumps(result, indent=2))
-        layout.finish(
-            stage,
-            {
-                "success_rate": best["success_rate"],
-                "success_ci95": best["success_ci95"],
-                "top_k_mean": top_mean,
-                "top_k": len(reports),
-                "eval_episodes": cfg.eval.n_episodes,
-                "deployed": best["checkpoint"],
-            },
-            [path],
-        )
+        low, high = best["success_ci95"]
+        info = {
+            "success_rate": best["success_rate"],
+            "success_ci95": best["success_ci95"],
+            "top_k_mean": top_mean,
+            "top_k": len(reports),
+            "eval_episodes": cfg.eval.n_episodes,
+            "deployed": best["checkpoint"],
+        }
+        line = f"success {best['success_rate']:.2f} [{low:.2f}, {high:.2f}] on {cfg.eval.n_episodes} trials"
+        finish(layout, stage, info, [path], line)
 
 
 def train_and_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
