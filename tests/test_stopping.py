@@ -12,7 +12,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -57,17 +57,25 @@ def started(out: Path) -> bool:
     return path.exists() and "lerobot-sirius rounds:" in path.read_text()
 
 
-def under_way(progress: str, finished: str) -> Callable[[Path], bool]:
+@dataclass(frozen=True)
+class Moment:
     """A stage is under way when its progress file exists and its own marker does not yet."""
-    return lambda out: (out / progress).exists() and not (out / "stages" / finished).exists()
+
+    progress: str
+    finished: str
+
+    def reached(self, out: Path) -> bool:
+        return (out / self.progress).exists() and not (out / "stages" / self.finished).exists()
 
 
-# Where each stage is provably under way, from the files it writes as it progresses.
-MOMENTS: dict[str, Callable[[Path], bool]] = {
-    "warm start": under_way("rounds/round_000.outcomes.jsonl", "record_round_000.json"),
-    "training": under_way("policies/policy_001/train_log.jsonl", "train_policy_001.json"),
-    "evaluation": under_way("stages/train_policy_001.json", "eval_policy_001.json"),
-    "deployment": under_way("rounds/round_001.outcomes.jsonl", "record_round_001.json"),
+# Where each stage is provably under way, from files that stay in place for seconds while it runs (the
+# training moment is its first complete checkpoint, 1750 of 2000 steps before the end, not its log,
+# which a poll could see only once).
+MOMENTS: dict[str, Moment] = {
+    "warm start": Moment("rounds/round_000.outcomes.jsonl", "record_round_000.json"),
+    "training": Moment("policies/policy_001/checkpoints/last", "train_policy_001.json"),
+    "evaluation": Moment("stages/train_policy_001.json", "eval_policy_001.json"),
+    "deployment": Moment("rounds/round_001.outcomes.jsonl", "record_round_001.json"),
 }
 
 
@@ -80,13 +88,22 @@ def group_gone(pgid: int) -> bool:
 
 
 def interrupt_at(out: Path, moment: str, sig: signal.Signals) -> dict:
-    """Start the run, send ``sig`` once ``moment`` is reached, and report how the run ended."""
+    """Start the run, send ``sig`` once ``moment`` is reached, and report how the run ended with what
+    the watcher saw (when the banner, the progress file and the stage's marker first appeared)."""
     proc = start(out)
-    deadline = time.monotonic() + 300
-    ready = lambda: started(out) and MOMENTS[moment](out)  # noqa: E731
+    begin = time.monotonic()
+    deadline = begin + 600
+    seen: dict[str, float] = {}
+    checks = {"banner": lambda: started(out), "progress": lambda: (out / MOMENTS[moment].progress).exists(),
+              "marker": lambda: (out / "stages" / MOMENTS[moment].finished).exists()}  # fmt: skip
+    ready = lambda: started(out) and MOMENTS[moment].reached(out)  # noqa: E731
     while not ready() and proc.poll() is None and time.monotonic() < deadline:
+        for name, check in checks.items():
+            if name not in seen and check():
+                seen[name] = round(time.monotonic() - begin, 2)
         time.sleep(0.05)
     reached = ready() and proc.poll() is None
+    watched = {"seen_s": seen, "watched_s": round(time.monotonic() - begin, 2), "exited": proc.poll()}
     sent = time.monotonic()
     if reached and sig is signal.SIGKILL:
         os.killpg(proc.pid, sig)
@@ -100,7 +117,7 @@ def interrupt_at(out: Path, moment: str, sig: signal.Signals) -> dict:
     stopped_s = time.monotonic() - sent
     time.sleep(0.2)
     return {"reached": reached, "code": proc.returncode, "stopped_s": stopped_s, "stderr": stderr_of(out),
-            "tree_gone": group_gone(proc.pid)}  # fmt: skip
+            "tree_gone": group_gone(proc.pid), "watched": watched}  # fmt: skip
 
 
 def finish(out: Path) -> subprocess.CompletedProcess:
@@ -157,7 +174,7 @@ def interrupted_runs(tmp_path_factory) -> dict:
 @pytest.mark.parametrize("moment", list(MOMENTS))
 def test_sigterm_stops_every_stage_quickly_with_one_line(interrupted_runs, moment):
     run = interrupted_runs["term"][moment]
-    assert run["reached"], f"the run never reached {moment}: {run['stderr'][-2000:]}"
+    assert run["reached"], f"the run never reached {moment}: {run['watched']} {run['stderr'][-2000:]}"
     assert run["code"] == 143, run["stderr"][-2000:]
     assert run["stopped_s"] < STOP_S and run["tree_gone"]
     hint = [line for line in run["stderr"].splitlines() if "stopped by SIGTERM" in line]
@@ -175,7 +192,9 @@ def test_rerun_after_sigkills_finishes_with_the_configured_counts(interrupted_ru
     kills = interrupted_runs["kill"]
     for moment in ("warm start", "training"):
         run = kills[moment]
-        assert run["reached"] and run["code"] == -signal.SIGKILL, (moment, run["code"], run["stderr"][-2000:])
+        assert run["reached"] and run["code"] == -signal.SIGKILL, (
+            moment, run["code"], run["watched"], run["stderr"][-2000:]
+        )  # fmt: skip
     rerun = kills["rerun"]
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     check_configured_counts(interrupted_runs["base"] / "kill")
