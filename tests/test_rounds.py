@@ -259,6 +259,34 @@ def test_the_console_is_banner_bars_a_line_per_stage_and_the_table(tmp_path):
     assert "No private macro file found" in shown and "Loading weights" in shown, shown[-3000:]
 
 
+def test_a_budget_in_passes_over_the_memory_and_the_last_checkpoints_evaluated_on_the_same_trials(tmp_path):
+    out = tmp_path / "run"
+    flags = ["--rounds=1", "--train.epochs=2", "--train.max_steps=40", "--train.save_freq=6", "--rerun=false",
+             "--eval.checkpoints=last_k", "--eval.last_k=3", "--eval.n_episodes=4"]  # fmt: skip
+    done = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "2 passes over the memory (batch 8, at most 40 steps) per policy" in done.stdout
+    layout = RunLayout(out)
+    for k in (1, 2):
+        frames = layout.info(f"memory_round_{k - 1:03d}")["frames"]
+        assert layout.info(f"train_policy_{k:03d}")["steps"] == min(40, -(-2 * frames // 8))
+        evaluation = json.loads(layout.eval_result(k).read_text())
+        steps = [int(Path(r["checkpoint"]).parent.name) for r in evaluation["report"]]
+        assert len(steps) == 3 and steps == sorted(steps, reverse=True)  # the last first: deployed
+        marker = layout.info(f"eval_policy_{k:03d}")
+        assert layout.deployed_policy(k) == out / evaluation["report"][0]["checkpoint"]
+        outcomes = [[e["success"] for e in r["episodes"]] for r in evaluation["report"][::-1]]
+        assert marker["checkpoint_success"] == [sum(o) / 4 for o in outcomes]
+        assert marker["success_rate"] == pytest.approx(sum(map(sum, outcomes)) / 12)
+        gain = sum(outcomes[-1]) / 4 - sum(outcomes[0]) / 4
+        assert marker["learning_gain"]["mean"] == pytest.approx(gain)
+        assert marker["still_learning"] == (marker["learning_gain"]["low"] is not None
+                                            and marker["learning_gain"]["low"] > 0)  # fmt: skip
+    rows = json.loads(layout.results.read_text())["rounds"]
+    assert [row["still_learning"] for row in rows] == [layout.info(f"eval_policy_{k:03d}")["still_learning"]
+                                                        for k in (1, 2)]  # fmt: skip
+
+
 def test_rerun_of_a_finished_run_redoes_nothing(finished_run):
     out, _ = finished_run
     stamps = {p: p.stat().st_mtime_ns for p in (out / "stages").iterdir()}

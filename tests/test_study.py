@@ -18,7 +18,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.round_dataset import read_labels
-from lerobot_sirius.study.statistics import (
+from lerobot_sirius.statistics import (
     detectable_over_seeds,
     detectable_pooled,
     paired_difference,

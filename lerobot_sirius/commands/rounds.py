@@ -37,13 +37,21 @@ def parse_args(argv: list[str]) -> RoundsConfig:
     return draccus.parse(config_class=RoundsConfig, config_path=config_path, args=args)
 
 
+def budget_text(cfg: RoundsConfig) -> str:
+    """Each policy's training budget in words."""
+    if cfg.train.epochs is None:
+        return f"{cfg.train.steps} training steps"
+    cap = f", at most {cfg.train.max_steps} steps" if cfg.train.max_steps is not None else ""
+    return f"{cfg.train.epochs:g} passes over the memory (batch {cfg.train.batch_size}{cap})"
+
+
 def banner(cfg: RoundsConfig) -> str:
     """What is about to run, where it goes, and roughly how long it takes."""
     operator = getattr(cfg.teleop, "type", None) or type(cfg.teleop).__name__
     source = f"deployment data from {cfg.source_dir}" if cfg.source_dir else f"operator {operator}"
     return "\n".join([
         f"lerobot-sirius rounds: {cfg.method} on {cfg.task_name}, {cfg.rounds} rounds, {source}",
-        f"  policy {cfg.policy.type}, {cfg.train.steps} training steps per policy, "
+        f"  policy {cfg.policy.type}, {budget_text(cfg)} per policy, "
         f"{cfg.eval.n_episodes} evaluation trials per policy",
         f"  output {cfg.output_dir} (rerun the same command to resume)",
         f"  expected run time: about {cfg.estimated_minutes():.0f} min "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -91,6 +92,11 @@ class RoundsTrainConfig:
     """Training budget of each policy (LeRobot's training loop, see ``lerobot-sirius train``)."""
 
     steps: int = 2000
+    # Training budget in passes over the memory instead of a fixed ``steps``: each policy trains
+    # ceil(epochs x memory frames / batch_size) steps, at most ``max_steps``, so that a later, larger
+    # memory is not trained less per frame than pi_1's few demos (docs/study.md, "Training budget").
+    epochs: float | None = None
+    max_steps: int | None = None
     batch_size: int = 16
     num_workers: int = 0
     save_freq: int = 1000
@@ -109,11 +115,25 @@ class RoundsTrainConfig:
     # '[torchrun,--standalone,--nproc_per_node=2]'. Unset: train in the rounds process itself.
     launcher: list[str] | None = None
 
+    def __post_init__(self) -> None:
+        if self.epochs is not None and self.epochs <= 0:
+            raise SiriusDataError(f"--train.epochs={self.epochs} must be above 0")
+        if self.max_steps is not None and self.max_steps < 1:
+            raise SiriusDataError(f"--train.max_steps={self.max_steps} must be at least 1")
+
+    def budget(self, frames: int) -> int:
+        """Training steps of a policy whose memory holds ``frames`` frames."""
+        if self.epochs is None:
+            return self.steps
+        steps = math.ceil(self.epochs * frames / self.batch_size)
+        return min(steps, self.max_steps) if self.max_steps is not None else steps
+
 
 class CheckpointChoice(StrEnum):
     """Which checkpoints of each policy are evaluated: the last one, or every saved one."""
 
     LAST = "last"
+    LAST_K = "last_k"
     ALL = "all"
 
 
@@ -126,7 +146,11 @@ class RoundsEvalConfig:
     ``n_episodes`` other trials from ``seed``, which give the reported success (the best checkpoint's,
     and the mean of the top k), and the best one is deployed in the next round. Choosing and reporting
     on the same trials would bias the reported success upwards. With ``last``, only the last
-    checkpoint is evaluated, on the ``n_episodes`` report trials.
+    checkpoint is evaluated, on the ``n_episodes`` report trials. With ``last_k``, the last ``last_k``
+    saved checkpoints are evaluated on the same report trials: the reported success is their mean
+    (95 % t interval over the trial states), the last checkpoint is deployed (fixed before any trial,
+    so nothing is chosen on the report trials), and the policy is flagged still learning when its last
+    checkpoint beats the earliest of them on the same trials (paired 95 % interval above 0).
     """
 
     n_episodes: int = 50
@@ -136,10 +160,11 @@ class RoundsEvalConfig:
     selection_episodes: int = 20
     selection_seed: int = 200_000
     top_k: int = 3
+    last_k: int = 3
 
     def __post_init__(self) -> None:
         check_choice(self.checkpoints, list(CheckpointChoice), "--eval.checkpoints")
-        for name in ("n_episodes", "n_workers", "selection_episodes", "top_k"):
+        for name in ("n_episodes", "n_workers", "selection_episodes", "top_k", "last_k"):
             if getattr(self, name) < 1:
                 raise SiriusDataError(f"--eval.{name}={getattr(self, name)} must be at least 1")
         report = range(self.seed, self.seed + self.n_episodes)
@@ -252,16 +277,28 @@ class RoundsConfig:
         return round(self.dataset.episode_time_s * self.dataset.fps)
 
     def estimated_minutes(self) -> float:
-        """Rough run time: demos, deployment and evaluation episodes, training steps, all at ``pace``."""
+        """Rough run time: demos, deployment and evaluation episodes, training steps, all at ``pace``
+        (a budget in passes over the memory counts ``max_steps`` per policy, or ``steps`` without it)."""
+        steps = self.train.max_steps or self.train.steps if self.train.epochs else self.train.steps
         horizon = self.episode_frames() * self.pace.episode_length_share
         deployed = self.deployment.num_episodes or self.deployment.max_episodes / 2
         recorded = 0 if self.data.from_dir else self.warm_start.num_demos + self.rounds * deployed
         workers = max(1, self.eval.n_workers) if self.robot is None else 1
-        evaluated = (self.rounds + 1) * self.eval.n_episodes / workers
+        evaluated = (self.rounds + 1) * self.eval_trials_per_policy(steps) / workers
         steps_per_s = self.pace.env_steps_per_s if self.robot is None else self.dataset.fps
         env_s = (recorded + evaluated) * horizon / steps_per_s
-        train_s = (self.rounds + 1) * self.pace.train_seconds(self.train.steps, self.train.batch_size)
+        train_s = (self.rounds + 1) * self.pace.train_seconds(steps, self.train.batch_size)
         return (env_s + train_s) / 60.0
+
+    def eval_trials_per_policy(self, steps: int) -> int:
+        """Evaluation episodes of one policy trained ``steps`` steps, under ``eval.checkpoints``."""
+        choice = CheckpointChoice(self.eval.checkpoints)
+        if choice is CheckpointChoice.LAST:
+            return self.eval.n_episodes
+        if choice is CheckpointChoice.LAST_K:
+            return self.eval.last_k * self.eval.n_episodes
+        saved = max(1, math.ceil(steps / self.train.save_freq))
+        return saved * self.eval.selection_episodes + min(saved, self.eval.top_k) * self.eval.n_episodes
 
     @property
     def source_dir(self) -> Path | None:

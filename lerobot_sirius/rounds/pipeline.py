@@ -158,6 +158,8 @@ def collect_results(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> 
             train_time_s=layout.info(stages.train_stage(k))["train_time_s"],
             deploy_time_s=deployed.get("time_s", 0.0),
             deployed_policy=deployed.get("deployed_policy"),
+            checkpoint_success=evaluation.get("checkpoint_success"),
+            still_learning=evaluation.get("still_learning"),
         ))  # fmt: skip
     return rows
 
@@ -170,7 +172,8 @@ def write_reports(
         "method": cfg.method, "task": cfg.task_name, "num_rounds": cfg.rounds, "protocol": cfg.protocol,
         "eval": {"checkpoints": cfg.eval.checkpoints, "report_trials": cfg.eval.n_episodes,
                  "report_seed": cfg.eval.seed, "selection_trials": cfg.eval.selection_episodes,
-                 "selection_seed": cfg.eval.selection_seed, "top_k": cfg.eval.top_k},
+                 "selection_seed": cfg.eval.selection_seed, "top_k": cfg.eval.top_k,
+                 "last_k": cfg.eval.last_k},
         "memory": {"capacity": cfg.memory.capacity, "strategy": cfg.memory.strategy},
         "data_from": None if source is layout else str(source.root), "wall_s": wall_s,
     })  # fmt: skip

@@ -46,6 +46,10 @@ class RoundResult:
     deploy_time_s: float = 0.0
     # The policy that collected this round (pi_r under the rounds protocol, pi_(r-1) under parallel).
     deployed_policy: str | None = None
+    # Under ``--eval.checkpoints=last_k``: each evaluated checkpoint's success (step order), and whether
+    # the last one beat the earliest on the same trials (paired 95 % interval above 0); None otherwise.
+    checkpoint_success: list[float] | None = None
+    still_learning: bool | None = None
 
 
 RESULT_FIELDS = tuple(RoundResult.__dataclass_fields__)
@@ -71,6 +75,7 @@ def results_table(rows: list[RoundResult]) -> str:
         "memory eps",
         "memory frames",
         "train s",
+        "learning",
     ]
     body = [
         [
@@ -86,6 +91,7 @@ def results_table(rows: list[RoundResult]) -> str:
             r.memory_episodes,
             r.memory_frames,
             f"{r.train_time_s:.1f}",
+            {True: "still", False: "flat", None: "-"}[r.still_learning],
         ]
         for r in rows
     ]

@@ -34,6 +34,7 @@ from lerobot_sirius.recording.writer import killed_in_creation
 from lerobot_sirius.references import PolicyRef, local_repo_id
 from lerobot_sirius.rounds.config import CheckpointChoice, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
+from lerobot_sirius.statistics import paired_difference, t_interval
 from lerobot_sirius.stopping import EXIT_CODES, Interrupted
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
@@ -278,7 +279,8 @@ def ensure_policy(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         if run.exists() and not resume:
             shutil.rmtree(run)
         finetune = k > 1 and cfg.train.init_from_previous
-        steps = cfg.train.finetune_steps if finetune and cfg.train.finetune_steps else cfg.train.steps
+        budget = cfg.train.budget(layout.info(memory_stage(k - 1))["frames"])
+        steps = cfg.train.finetune_steps if finetune and cfg.train.finetune_steps else budget
         train_cfg = TrainConfig(
             dataset=TrainDatasetConfig(
                 root=layout.memory(k - 1), repo_id=local_repo_id(f"{cfg.output_dir.name}_memory_{k - 1:03d}")
@@ -372,6 +374,8 @@ def select_checkpoints(cfg: RoundsConfig, layout: RunLayout, k: int) -> tuple[li
     """
     if cfg.eval.checkpoints == CheckpointChoice.LAST:
         return [layout.policy(k)], []
+    if cfg.eval.checkpoints == CheckpointChoice.LAST_K:  # the last first: it is the one deployed
+        return layout.checkpoints(k)[-cfg.eval.last_k :][::-1], []
     trials, seed = cfg.eval.selection_episodes, cfg.eval.selection_seed
     scored = [checkpoint_result(layout, path, evaluate_policy(cfg, path, trials, seed))
               for path in layout.checkpoints(k)]  # fmt: skip
@@ -404,7 +408,6 @@ def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         path = layout.eval_result(k)
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(path, json.dumps(result, indent=2))
-        low, high = best["success_ci95"]
         info = {
             "success_rate": best["success_rate"],
             "success_ci95": best["success_ci95"],
@@ -413,8 +416,29 @@ def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
             "eval_episodes": cfg.eval.n_episodes,
             "deployed": best["checkpoint"],
         }
-        line = f"success {best['success_rate']:.2f} [{low:.2f}, {high:.2f}] on {cfg.eval.n_episodes} trials"
+        if cfg.eval.checkpoints == CheckpointChoice.LAST_K:
+            info.update(last_k_summary(reports[::-1]))
+        low, high = info["success_ci95"]
+        line = f"success {info['success_rate']:.2f} [{low:.2f}, {high:.2f}] on {cfg.eval.n_episodes} trials"
+        if info.get("still_learning") is not None:
+            line += ", still learning" if info["still_learning"] else ", no longer improving"
         finish(layout, stage, info, [path], line)
+
+
+def last_k_summary(reports: list[dict]) -> dict:
+    """The last checkpoints' evaluations (in step order) as one figure: their mean success with a 95 %
+    t interval over the trial states, and whether the policy was still improving over them."""
+    outcomes = [{e["seed"]: e["success"] for e in r["episodes"]} for r in reports]
+    states = sorted(set.intersection(*(set(o) for o in outcomes)))
+    per_state = t_interval([float(np.mean([o[s] for o in outcomes])) for s in states])
+    gain = paired_difference(outcomes[-1], outcomes[0]) if len(outcomes) > 1 else None
+    return {
+        "success_rate": per_state.mean,
+        "success_ci95": [per_state.low, per_state.high],
+        "checkpoint_success": [r["success_rate"] for r in reports],
+        "learning_gain": gain.as_dict() if gain else None,
+        "still_learning": bool(gain.low is not None and gain.low > 0) if gain else None,
+    }
 
 
 def train_and_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:

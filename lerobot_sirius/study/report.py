@@ -23,6 +23,16 @@ from matplotlib.figure import Figure
 from lerobot_sirius.formatting import fmt, shown_path
 from lerobot_sirius.rounds.config import Method
 from lerobot_sirius.rounds.layout import write_atomic
+from lerobot_sirius.statistics import (
+    DIFFERENCE,
+    NON_NEGATIVE,
+    RATE,
+    Estimate,
+    detectable_over_seeds,
+    detectable_pooled,
+    paired_difference,
+    t_interval,
+)
 from lerobot_sirius.study.archive import last_memory_labels
 from lerobot_sirius.study.collect import (
     Outcomes,
@@ -34,16 +44,6 @@ from lerobot_sirius.study.collect import (
 )
 from lerobot_sirius.study.config import Part, StudyConfig
 from lerobot_sirius.study.plan import Stage, StudyLayout, build_plan
-from lerobot_sirius.study.statistics import (
-    DIFFERENCE,
-    NON_NEGATIVE,
-    RATE,
-    Estimate,
-    detectable_over_seeds,
-    detectable_pooled,
-    paired_difference,
-    t_interval,
-)
 from lerobot_sirius.viz.layout import TimelineLayout
 from lerobot_sirius.viz.timelines import log_timelines
 
@@ -52,6 +52,11 @@ from lerobot_sirius.viz.timelines import log_timelines
 RUN_CONTROLS = (
     "jobs", "only", "dry_run", "report_only", "archive", "output_dir", "base.output_dir", "base.pace"
 )  # fmt: skip
+# Settings added after studies were archived, with the value that computes what a study computed before
+# they existed: left out of the hash while they hold it, so those archives stay valid.
+ADDED_SETTINGS: dict[str, object] = {
+    "base.train.epochs": None, "base.train.max_steps": None, "base.eval.last_k": 3
+}  # fmt: skip
 WORKLOAD = ("intervention_ratio", "intervention_frequency", "mean_intervention_length")
 # The range each reported quantity lies in (its intervals are clipped to it).
 BOUNDS = {
@@ -103,15 +108,17 @@ def measured_seed_sd(runs: dict[str, dict[int, RunResult]]) -> float | None:
 
 
 def config_identity(cfg: StudyConfig) -> tuple[dict, str]:
-    """The config as JSON, and the sha256 of everything in it but ``RUN_CONTROLS``."""
+    """The config as JSON, and the sha256 of everything in it but ``RUN_CONTROLS`` and the
+    ``ADDED_SETTINGS`` that hold their neutral value."""
     encoded = json.loads(json.dumps(draccus.encode(cfg), default=str))
     kept = json.loads(json.dumps(encoded))
-    for dotted in RUN_CONTROLS:
+    for dotted in (*RUN_CONTROLS, *ADDED_SETTINGS):
         *parents, key = dotted.split(".")
         group = kept
         for name in parents:
             group = group.get(name, {})
-        group.pop(key, None)
+        if dotted in RUN_CONTROLS or group.get(key) == ADDED_SETTINGS[dotted]:
+            group.pop(key, None)
     digest = hashlib.sha256(json.dumps(kept, sort_keys=True).encode()).hexdigest()
     return encoded, digest
 
