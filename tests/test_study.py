@@ -24,6 +24,8 @@ from lerobot_sirius.statistics import (
     paired_difference,
     t_interval,
 )
+from lerobot_sirius.study.collect import RunResult, trial_outcomes
+from lerobot_sirius.study.report import learning_flags, learning_markdown
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "study_tiny.yaml"
@@ -333,6 +335,29 @@ def test_bad_flags_give_one_line(flag, message, capsys, tmp_path):
     code = main(["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--dry_run", flag])
     err = capsys.readouterr().err
     assert code == 1 and message in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_last_checkpoints_give_per_state_means_and_still_learning_flags_name_the_policies(tmp_path):
+    """Under eval.checkpoints=last_k a state's outcome is its mean over the checkpoints (so the pooled
+    mean is the reported success), and the report names every policy flagged as still learning."""
+    runs = {}
+    for seed, flags in ((0, [True, None]), (1, [False, False])):
+        root = tmp_path / f"sirius_seed_{seed}"
+        (root / "eval").mkdir(parents=True)
+        report = [{"checkpoint": f"policies/policy_001/checkpoints/{step:06d}/pretrained_model",
+                   "episodes": [{"seed": s, "success": bool((s + step) % 3 == 0)} for s in range(6)]}
+                  for step in (30, 20, 10)]  # fmt: skip
+        (root / "eval" / "policy_001.json").write_text(json.dumps({"protocol": "last_k", "report": report}))
+        outcomes = trial_outcomes(root / "eval" / "policy_001.json")
+        expected = {s: sum((s + step) % 3 == 0 for step in (10, 20, 30)) / 3 for s in range(6)}
+        assert outcomes == pytest.approx(expected)
+        runs[seed] = RunResult(root.name, root, [{"still_learning": f} for f in flags], [outcomes])
+    flags = learning_flags({"sirius": runs})
+    assert flags["measured"] and flags["flagged"] == ["sirius_seed_0 pi_1"]
+    assert flags["stages"] == {"sirius_seed_0": [True, None], "sirius_seed_1": [False, False]}
+    assert "sirius_seed_0 pi_1." in learning_markdown(flags)[0]
+    unmeasured = learning_flags({"sirius": {0: RunResult("x", tmp_path, [{"still_learning": None}], [{}])}})
+    assert learning_markdown(unmeasured)[0].startswith("Still learning: not measured")
 
 
 def test_intervals_are_clipped_and_paired_by_state():

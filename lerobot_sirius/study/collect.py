@@ -9,13 +9,15 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+from lerobot_sirius.rounds.config import CheckpointChoice
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.study.archive import archived
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.plan import Kind, Stage, StudyLayout, build_plan
 
-# Per-trial outcomes of one evaluation: trial seed (the initial state) -> success.
-Outcomes = dict[int, bool]
+# Per-trial outcomes of one evaluation: trial seed (the initial state) -> success, or under
+# ``eval.checkpoints: last_k`` the state's mean success over the checkpoints evaluated.
+Outcomes = dict[int, bool | float]
 
 
 @dataclass(frozen=True)
@@ -29,9 +31,14 @@ class RunResult:
 
 
 def trial_outcomes(evaluation: Path) -> Outcomes:
-    """Outcomes of the reported (best) checkpoint of one policy evaluation file."""
-    report = json.loads(evaluation.read_text())["report"][0]
-    return {int(e["seed"]): bool(e["success"]) for e in report["episodes"]}
+    """Outcomes of one policy evaluation file: the reported (best) checkpoint's, or under ``last_k``
+    each state's mean over the last checkpoints (whose mean is the reported success)."""
+    result = json.loads(evaluation.read_text())
+    if result.get("protocol") != CheckpointChoice.LAST_K:
+        return {int(e["seed"]): bool(e["success"]) for e in result["report"][0]["episodes"]}
+    per_checkpoint = [{int(e["seed"]): float(e["success"]) for e in r["episodes"]} for r in result["report"]]
+    states = set.intersection(*(set(o) for o in per_checkpoint))
+    return {s: sum(o[s] for o in per_checkpoint) / len(per_checkpoint) for s in sorted(states)}
 
 
 def read_run(name: str, root: Path) -> RunResult:

@@ -200,6 +200,28 @@ def methods_summary(runs: dict[str, dict[int, RunResult]]) -> dict:
     return {"per_method": summary, "paired": differences, "gain_over_pi_1": gains}
 
 
+def learning_flags(runs: dict[str, dict[int, RunResult]]) -> dict:
+    """Per method stage, each policy's still-learning flag (``eval.checkpoints: last_k``; None where
+    its evaluation had one checkpoint), and the policies flagged, by stage and policy name."""
+    stages = {
+        f"{method}_seed_{seed}": [row.get("still_learning") for row in run.rows]
+        for method, by_seed in runs.items()
+        for seed, run in sorted(by_seed.items())
+    }
+    flagged = [f"{stage} pi_{r + 1}" for stage, flags in stages.items() for r, f in enumerate(flags) if f]
+    measured = any(f is not None for flags in stages.values() for f in flags)
+    return {"stages": stages, "flagged": flagged, "measured": measured}
+
+
+def learning_markdown(flags: dict) -> list[str]:
+    if not flags["measured"]:
+        return ["Still learning: not measured (each policy's evaluation had one checkpoint; "
+                "`eval.checkpoints: last_k` measures it).", ""]  # fmt: skip
+    named = ", ".join(flags["flagged"]) if flags["flagged"] else "none"
+    return [f"Still learning (the last checkpoint above the earliest of the last ones evaluated, paired "
+            f"95 % interval above 0): {named}.", ""]  # fmt: skip
+
+
 def variant_row(name: str, info: dict, reference: tuple[str, Outcomes] | None) -> dict:
     final = info["final"]
     outcomes = {int(e["seed"]): bool(e["success"]) for e in final["episodes"]}
@@ -423,6 +445,7 @@ def markdown(summary: dict) -> str:
         f"(the pilot assumed {summary['sensitivity']['pilot_seed_sd']:.3f})",
         "",
     ]
+    lines += learning_markdown(summary["still_learning"])
     lines += methods_markdown(summary["methods"])
     lines += ablations_markdown(summary["ablations"])
     return "\n".join(lines) + "\n"
@@ -569,6 +592,7 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
         "sensitivity_lines": sensitivity(cfg),
         "measured_seed_sd": measured_seed_sd(runs),
         "methods": methods_summary(runs),
+        "still_learning": learning_flags(runs),
         "ablations": ablations_summary(cfg, finished),
     }
     cfg.output_dir.mkdir(parents=True, exist_ok=True)
