@@ -5,7 +5,10 @@
 #   ffmpeg      FFmpeg's shared libraries, which torchcodec (LeRobot's default video decoder) loads
 # Without apt or root it installs nothing system-wide and prints one line naming what to install;
 # video decoding then falls back to PyAV, whose wheels bundle FFmpeg (docs/architecture.md, "Video").
-# robosuite 1.5.1 depends on opencv-python while lerobot 0.4.4 depends on opencv-python-headless;
+# The active Python picks the LeRobot (pyproject.toml's environment markers): 3.11 gets lerobot 0.4.4,
+# 3.12 and later lerobot 0.7.x; a LeRobot 0.7 already installed there is kept (README, "Use with your
+# LeRobot").
+# robosuite 1.5.1 depends on opencv-python while lerobot depends on opencv-python-headless;
 # both install the same `cv2` package, so we remove the GUI build and reinstall the headless one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,6 +35,10 @@ if command -v dpkg >/dev/null 2>&1; then
   fi
 fi
 
+if ! python -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
+  echo "lerobot-sirius: needs Python >= 3.11 (3.11: lerobot 0.4.4; 3.12 and later: lerobot 0.7), not $(python --version)" >&2
+  exit 1
+fi
 python -m pip install --upgrade "pip>=24" >/dev/null
 python -m pip install -e ".[dev]" "$@"
 # LeRobot's tools discover plugins by distribution name (lerobot_policy_*): see plugin/pyproject.toml.
