@@ -17,7 +17,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import requests
 from huggingface_hub import HfApi, constants, get_token, snapshot_download
 from huggingface_hub.errors import (
     HfHubHTTPError,
@@ -29,6 +28,7 @@ from huggingface_hub.errors import (
 from lerobot.datasets.lerobot_dataset import CODEBASE_VERSION, LeRobotDataset
 from lerobot.datasets.utils import create_lerobot_dataset_card
 
+from lerobot_sirius.compat import HUB_LOGIN_COMMAND, hub_connection_errors, info_dict
 from lerobot_sirius.data.frames import EpisodeTable
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import check_label_features, load_info, read_labels
@@ -67,7 +67,7 @@ def hub_errors(repo_id: str, kind: str, revision: str | None = None) -> Iterator
             f"{kind} {repo_id} not found on {endpoint()}: check the repo id and that your token can read it "
             "(push it first if it does not exist)"
         ) from err
-    except (requests.ConnectionError, LocalEntryNotFoundError) as err:
+    except (*hub_connection_errors(), LocalEntryNotFoundError) as err:
         raise SiriusDataError(
             f"cannot reach {endpoint()}: check the network connection or HF_ENDPOINT"
         ) from err
@@ -76,7 +76,7 @@ def hub_errors(repo_id: str, kind: str, revision: str | None = None) -> Iterator
         if status in (401, 403):
             raise SiriusDataError(
                 f"{endpoint()} refused the token for {kind} {repo_id} (HTTP {status}): "
-                "use a token with write access (`huggingface-cli login` or HF_TOKEN)"
+                f"use a token with write access (`{HUB_LOGIN_COMMAND}` or HF_TOKEN)"
             ) from err
         first_line = str(err).strip().splitlines()[0]
         raise SiriusDataError(f"{kind} {repo_id}: hub error on {endpoint()}: {first_line}") from err
@@ -93,7 +93,7 @@ def require_token() -> str:
     token = get_token()
     if not token:
         raise SiriusDataError(
-            "no Hugging Face token: run `huggingface-cli login` or set HF_TOKEN (write access)"
+            f"no Hugging Face token: run `{HUB_LOGIN_COMMAND}` or set HF_TOKEN (write access)"
         )
     return token
 
@@ -179,7 +179,7 @@ def pull_dataset(repo_id: str, root: Path, revision: str | None = None) -> LeRob
     _require_empty(root, "--dataset.root")
     with hub_errors(repo_id, "dataset", revision):
         dataset = LeRobotDataset(repo_id, root=root, revision=revision)
-    check_label_features(dataset.meta.info, root)
+    check_label_features(info_dict(dataset.meta), root)
     return dataset
 
 

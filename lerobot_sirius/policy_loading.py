@@ -18,8 +18,8 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from lerobot.utils.constants import ACTION
-from lerobot.utils.control_utils import predict_action
 
+from lerobot_sirius.compat import drop_queued_actions, predict_action
 from lerobot_sirius.errors import SiriusDataError
 
 CONFIG_FILE = "config.json"
@@ -92,7 +92,7 @@ class LoadedPolicy:
         has queued, planned for a state that no longer holds, so that its next proposal is planned from
         the current observation. A recurrent policy keeps its state."""
         if self.config.type not in RECURRENT_TYPES:
-            self.policy.reset()
+            drop_queued_actions(self.policy)
 
     def propose(
         self, observation: dict[str, np.ndarray], task: str, robot_type: str | None = None

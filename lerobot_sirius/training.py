@@ -3,7 +3,7 @@
 This composes the pieces of ``lerobot.scripts.lerobot_train`` rather than forking the script: the
 dataset and policy factories, the policy's optimizer and scheduler presets, ``update_policy``,
 ``save_checkpoint`` / ``load_training_state`` (``checkpoints/<step>/pretrained_model`` and the
-``last`` link), ``MetricsTracker`` logging and the optional wandb logger. What Sirius adds:
+``last`` link), ``MetricsTracker`` logging and the optional experiment tracker. What Sirius adds:
 
 - the memory view: only the episodes kept by ``plan_memory`` are sampled (eviction without rewriting
   the dataset); several round datasets are first merged into ``<output_dir>/memory``;
@@ -42,31 +42,36 @@ import draccus
 import numpy as np
 import torch
 from accelerate import Accelerator, PartialState
-from lerobot.configs.default import DatasetConfig, WandBConfig
+from lerobot.configs.default import DatasetConfig
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.factory import make_dataset
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
-from lerobot.datasets.utils import cycle, dataset_to_policy_features
 from lerobot.optim.factory import make_optimizer_and_scheduler
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from lerobot.processor import PolicyProcessorPipeline
-from lerobot.rl.wandb_utils import WandBLogger
 from lerobot.scripts.lerobot_train import update_policy
 from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK, PRETRAINED_MODEL_DIR
 from lerobot.utils.logging_utils import AverageMeter, MetricsTracker
 from lerobot.utils.random_utils import set_seed
-from lerobot.utils.train_utils import (
-    get_step_checkpoint_dir,
-    load_training_state,
-    save_checkpoint,
-    update_last_checkpoint,
-)
 from torch.optim.lr_scheduler import LRScheduler
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from lerobot_sirius.compat import (
+    TrackerConfig,
+    cycle,
+    dataset_to_policy_features,
+    float_images,
+    get_step_checkpoint_dir,
+    load_training_state,
+    make_tracker_logger,
+    metrics_tracker,
+    pipeline_kwargs,
+    save_checkpoint,
+    update_last_checkpoint,
+)
 from lerobot_sirius.data.frames import EpisodeTable
 from lerobot_sirius.data.keys import LOSS_WEIGHT_KEY, REWARD_KEY
 from lerobot_sirius.data.labels import CLASS_LABELS
@@ -119,7 +124,8 @@ class TrainConfig:
     resume: bool = False
     save_freq: int = 5_000
     log_freq: int = 100
-    wandb: WandBConfig = field(default_factory=WandBConfig)
+    # Experiment tracker (wandb under LeRobot 0.4.4, trackio under 0.7), off unless --tracker.enable=true.
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
     # Observation features the policy gets, e.g. '[observation.state,observation.images.agentview]'.
     # Default: every observation feature of the dataset, except the object state when cameras are
     # used (it is privileged simulator state that a real camera policy never has, as in the paper).
@@ -190,10 +196,9 @@ def lerobot_config(cfg: TrainConfig, policy_cfg: PreTrainedConfig, root: Path, r
         num_workers=cfg.num_workers,
         batch_size=cfg.batch_size,
         steps=cfg.steps,
-        eval_freq=0,
         log_freq=cfg.log_freq,
         save_freq=cfg.save_freq,
-        wandb=cfg.wandb,
+        **pipeline_kwargs(cfg.tracker),
     )
     lr_cfg.optimizer = policy_cfg.get_optimizer_preset()
     lr_cfg.scheduler = policy_cfg.get_scheduler_preset()
@@ -313,9 +318,7 @@ def make_tracker(
         "dataloading_s": AverageMeter("data_s", ":.3f"),
         **{name: AverageMeter(name, ":.2f") for name in CLASS_LABELS},
     }
-    return MetricsTracker(
-        cfg.batch_size, num_frames, num_episodes, metrics, initial_step=step, accelerator=accelerator
-    )
+    return metrics_tracker(cfg.batch_size, num_frames, num_episodes, metrics, step, accelerator)
 
 
 def append_log(path: Path, record: dict) -> None:
@@ -445,7 +448,7 @@ def next_batch(run: Run, batches: Iterator[dict], tracker: MetricsTracker) -> di
     batch = next(batches)
     for name, share in run.sampler.batch_class_shares(batch["index"]).items():
         setattr(tracker, name, share)
-    batch = run.preprocessor(batch)
+    batch = run.preprocessor(float_images(batch))
     batch[LOSS_WEIGHT_KEY] = run.sampler.timestep_weights(batch["index"]).to(run.device)
     if run.rewards is not None:
         batch[REWARD_KEY] = torch.from_numpy(run.rewards[batch["index"].cpu().numpy()]).to(run.device)
@@ -476,14 +479,14 @@ def train(cfg: TrainConfig) -> Path:
     """Train (or resume) and return the ``pretrained_model`` folder of the last checkpoint."""
     run, frames, episodes = setup(cfg)
     main = run.accelerator.is_main_process
-    wandb_logger = WandBLogger(run.lerobot_cfg) if cfg.wandb.enable and cfg.wandb.project and main else None
+    tracker_logger = make_tracker_logger(run.lerobot_cfg) if cfg.tracker.enable and main else None
     tracker = make_tracker(cfg, frames, episodes, run.step, run.accelerator)
     batches = cycle(run.loader)
     progress = tqdm(total=cfg.steps, initial=run.step, desc="train", unit="step", disable=not main)
     checkpoint = last_checkpoint(run.out) if cfg.resume else None
     with logging_redirect_tqdm():
         try:
-            checkpoint = run_steps(cfg, run, tracker, batches, progress, wandb_logger, checkpoint)
+            checkpoint = run_steps(cfg, run, tracker, batches, progress, tracker_logger, checkpoint)
         finally:
             progress.close()  # before an interruption's message, not after it
     return checkpoint / PRETRAINED_MODEL_DIR
@@ -495,7 +498,7 @@ def run_steps(
     tracker: MetricsTracker,
     batches: Iterator[dict],
     progress: tqdm,
-    wandb_logger: WandBLogger | None,
+    tracker_logger,
     checkpoint: Path | None,
 ) -> Path:
     """The step loop: update, log (log lines above the progress bar), checkpoint; returns the last one."""
@@ -519,15 +522,15 @@ def run_steps(
             record = {**tracker.to_dict(), "processes": run.accelerator.num_processes}
             append_log(run.out / TRAIN_LOG_NAME, record)
             progress.set_postfix_str(f"loss={tracker.loss.avg:.3f}")
-            if wandb_logger:
-                wandb_logger.log_dict({**tracker.to_dict(), **output}, run.step)
+            if tracker_logger:
+                tracker_logger.log_dict({**tracker.to_dict(), **output}, run.step)
             tracker.reset_averages()
         if run.step % cfg.save_freq == 0 or run.step == cfg.steps:
             checkpoint = get_step_checkpoint_dir(run.out, cfg.steps, run.step)
             if main:
                 save(run)
-                if wandb_logger and not cfg.wandb.disable_artifact:
-                    wandb_logger.log_policy(checkpoint)
+                if tracker_logger and not cfg.tracker.disable_artifact:
+                    tracker_logger.log_policy(checkpoint)
             run.accelerator.wait_for_everyone()
     return checkpoint
 

@@ -30,8 +30,8 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import numpy as np
 import torch
-from lerobot.utils.control_utils import prepare_observation_for_inference
 
+from lerobot_sirius.compat import prepare_observation_for_inference
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv, lerobot_observation
 from lerobot_sirius.evaluation import EvalPolicyArgs, local_worker

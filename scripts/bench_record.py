@@ -24,9 +24,9 @@ from pathlib import Path
 
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
-from lerobot.datasets.utils import dataset_to_policy_features
 from lerobot.policies.factory import make_pre_post_processors
 
+from lerobot_sirius.compat import dataset_to_policy_features
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.formatting import format_table
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig

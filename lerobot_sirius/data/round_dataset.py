@@ -18,6 +18,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
+from lerobot_sirius.compat import episode_buffer
 from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
 from lerobot_sirius.data.keys import CLASS_FEATURE, HANDOVER_FEATURE, ROUND_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import DataClass, relabel_preintv, validate_codes
@@ -81,7 +82,7 @@ def save_episode(
 
     ``parallel_encoding`` is LeRobot's: encode each camera's video in its own worker process.
     """
-    buffer = dataset.episode_buffer
+    buffer = episode_buffer(dataset)
     if buffer is None or buffer["size"] == 0:
         raise SiriusDataError(f"{dataset.root}: no frames buffered, nothing to save")
     classes = np.array([int(np.asarray(c).reshape(-1)[0]) for c in buffer[CLASS_FEATURE]], dtype=np.int64)

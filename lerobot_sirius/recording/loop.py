@@ -23,14 +23,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from lerobot.datasets.utils import build_dataset_frame, combine_feature_dicts, hw_to_dataset_features
 from lerobot.robots import make_robot_from_config
 from lerobot.robots.robot import Robot
 from lerobot.utils.constants import ACTION, OBS_STR
-from lerobot.utils.control_utils import init_keyboard_listener
 from tqdm import tqdm
 
 from lerobot_sirius.action_space import ACTION_NAMES
+from lerobot_sirius.compat import (
+    build_dataset_frame,
+    combine_feature_dicts,
+    hw_to_dataset_features,
+    init_keyboard_listener,
+)
 from lerobot_sirius.data.keys import HANDOVER_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
 from lerobot_sirius.data.round_dataset import read_labels

@@ -26,9 +26,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from lerobot.datasets.utils import DEFAULT_FEATURES, write_info
 from lerobot.utils.utils import SuppressProgressBars
 
+from lerobot_sirius.compat import DEFAULT_FEATURES, close_dataset, episode_buffer, open_for_append, seal
 from lerobot_sirius.data.keys import SUCCESS_FEATURE
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import (
@@ -48,11 +48,19 @@ EPISODE_META_GLOB = "meta/episodes/*/*.parquet"
 class RoundWriter:
     """Adds labelled frames to one round dataset and saves each episode durably."""
 
-    def __init__(self, dataset: LeRobotDataset, round_index: int, preintv_frames: int, created: bool):
+    def __init__(
+        self,
+        dataset: LeRobotDataset,
+        round_index: int,
+        preintv_frames: int,
+        created: bool,
+        image_writer_threads: int = 0,
+    ):
         self.dataset = dataset
         self.round_index = round_index
         self.preintv_frames = preintv_frames
         self.created = created
+        self.image_writer_threads = image_writer_threads
 
     @classmethod
     def open(
@@ -61,6 +69,7 @@ class RoundWriter:
         """Create the dataset, or with ``resume`` repair and reopen an existing one with the same features."""
         root = cfg.resolve_root()
         has_cameras = any(ft["dtype"] in ("video", "image") for ft in features.values())
+        threads = cfg.image_writer_threads if has_cameras else 0
         if resume and load_info(root).get("total_episodes", 0) == 0:
             # A session killed before its first save leaves a dataset without episodes, which
             # LeRobot cannot reopen; nothing is in it, so it is started afresh.
@@ -70,17 +79,15 @@ class RoundWriter:
         if not resume:
             dataset = create_round_dataset(
                 cfg.repo_id, root, cfg.fps, features, robot_type=robot_type, use_videos=cfg.video,
-                image_writer_threads=cfg.image_writer_threads if has_cameras else 0,
+                image_writer_threads=threads,
             )  # fmt: skip
             seal_info(root)
-            return cls(dataset, cfg.round, cfg.preintv_frames, created=True)
+            return cls(dataset, cfg.round, cfg.preintv_frames, created=True, image_writer_threads=threads)
         cls.check_target(cfg, features, resume)
         for fixed in repair(root):
             logging.warning("%s: %s", root, fixed)
-        dataset = LeRobotDataset(cfg.repo_id, root=root)
-        if has_cameras:
-            dataset.start_image_writer(num_threads=cfg.image_writer_threads)
-        return cls(dataset, cfg.round, cfg.preintv_frames, created=False)
+        dataset = open_for_append(cfg.repo_id, root, threads)
+        return cls(dataset, cfg.round, cfg.preintv_frames, created=False, image_writer_threads=threads)
 
     @staticmethod
     def check_target(cfg: RecordDatasetConfig, features: dict[str, dict], resume: bool) -> None:
@@ -104,7 +111,7 @@ class RoundWriter:
 
     @property
     def buffered_frames(self) -> int:
-        buffer = self.dataset.episode_buffer
+        buffer = episode_buffer(self.dataset)
         return 0 if buffer is None else int(buffer["size"])
 
     def add(self, frame: dict, data_class: DataClass) -> None:
@@ -112,7 +119,7 @@ class RoundWriter:
 
     def mark_outcome(self, success: bool) -> None:
         """Operator's verdict: success sets the last frame's ``next.success``, failure clears them all."""
-        column = self.dataset.episode_buffer[SUCCESS_FEATURE]
+        column = episode_buffer(self.dataset)[SUCCESS_FEATURE]
         if success:
             column[-1] = np.array([True])
         else:
@@ -136,14 +143,10 @@ class RoundWriter:
         return index
 
     def _seal(self) -> None:
-        dataset = self.dataset
-        dataset.finalize()
-        dataset.latest_episode = None
-        dataset.meta.latest_episode = None
         # LeRobot's resume path reads only the last episode's row (its file indices, its end index);
         # reloading all episode metadata with load_episodes after each episode costs O(episodes).
-        dataset.meta.episodes = [last_episode_row(dataset.root)]
-        seal_info(dataset.root)
+        seal(self.dataset, last_episode_row(self.root), self.image_writer_threads)
+        seal_info(self.root)
 
     def close(self) -> None:
         """Drop the episode in progress, close the files, and clean up after a save that failed.
@@ -152,8 +155,7 @@ class RoundWriter:
         next run can start afresh (an episode-less dataset could not be resumed).
         """
         self.discard()
-        self.dataset.finalize()
-        self.dataset.stop_image_writer()
+        close_dataset(self.dataset)
         if self.created and self.num_episodes == 0:
             shutil.rmtree(self.root)
             return
@@ -270,5 +272,5 @@ def repair(root: str | Path) -> list[str]:
         )
         info.update(total_episodes=total_episodes, total_frames=total_frames)
         info["splits"] = {"train": f"0:{total_episodes}"}
-        write_info(info, root)
+        (root / "meta" / "info.json").write_text(json.dumps(info, indent=4))
     return fixed

@@ -19,8 +19,8 @@ import numpy as np
 import torch
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.constants import CHECKPOINTS_DIR, PRETRAINED_MODEL_DIR
-from lerobot.utils.train_utils import update_last_checkpoint
 
+from lerobot_sirius.compat import update_last_checkpoint
 from lerobot_sirius.data.importing import import_demonstrations, is_round_dataset
 from lerobot_sirius.data.memory import MemoryConfig
 from lerobot_sirius.data.memory_store import update_memory

@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 from lerobot.utils.constants import CHECKPOINTS_DIR
-from lerobot.utils.train_utils import update_last_checkpoint
 
+from lerobot_sirius.compat import update_last_checkpoint
 from lerobot_sirius.data.frames import FrameLabels
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.errors import SiriusDataError

@@ -17,9 +17,9 @@ import itertools
 import numpy as np
 import rerun as rr
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
-from lerobot.datasets.utils import DEFAULT_FEATURES
 from tqdm import tqdm
 
+from lerobot_sirius.compat import DEFAULT_FEATURES
 from lerobot_sirius.data.keys import CLASS_FEATURE, ROUND_FEATURE
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import read_columns
