@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+import draccus
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
@@ -78,12 +79,13 @@ class RobosuiteEnvConfig(EnvConfig):
 
 
 @dataclass
-class SimEnvConfig(EnvConfig):
+class SimEnvConfig(EnvConfig, draccus.ChoiceRegistry):
     """``--env.*`` of our commands: a LeRobot env choice where ``--env.type`` may be left out.
 
     It has a registry of its own, holding the simulated envs that have a scripted expert and an
     operator (``robosuite``), with ``robosuite`` as the default, so ``--env.task=Lift`` and
     ``--env.type=robosuite --env.task=Lift`` (as ``lerobot-eval`` and ``record`` take it) both parse.
+    ``draccus.ChoiceRegistry`` is a direct base for draccus 0.11 (see ``GatedTeleopConfig``).
     """
 
     _choice_registry: ClassVar[dict[str, Any]] = {}

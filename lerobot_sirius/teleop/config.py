@@ -11,14 +11,19 @@ import importlib
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+import draccus
 from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_sirius.teleop.gated import GatedTeleoperator
 
 
 @dataclass(kw_only=True)
-class GatedTeleopConfig(TeleoperatorConfig):
-    """Base of every gated teleoperator config (its own draccus choice registry)."""
+class GatedTeleopConfig(TeleoperatorConfig, draccus.ChoiceRegistry):
+    """Base of every gated teleoperator config (its own draccus choice registry).
+
+    ``draccus.ChoiceRegistry`` is named as a direct base because draccus 0.11 (LeRobot 0.7) treats a
+    class as a choice type only then; draccus 0.10 finds it through ``TeleoperatorConfig`` as well.
+    """
 
     _choice_registry: ClassVar[dict[str, Any]] = {}
 
