@@ -65,6 +65,20 @@ REMOVED: tuple[tuple[str, str], ...] = (
     ("lerobot.common.train_utils", "load_training_metadata"),
 )
 
+# Modules (and packages) only one of the two releases has.
+ONE_VERSION_MODULES: tuple[str, ...] = (
+    "lerobot.utils.train_utils",
+    "lerobot.utils.control_utils",
+    "lerobot.rl.wandb_utils",
+    "lerobot.common",
+    "lerobot.utils.feature_utils",
+    "lerobot.utils.keyboard_input",
+    "lerobot.datasets.dataset_writer",
+    "lerobot.datasets.dataset_metadata",
+    "lerobot.datasets.feature_utils",
+    "lerobot.datasets.io_utils",
+)
+
 
 def __getattr__(name: str) -> Any:
     """Resolve a moved name from the installed LeRobot's module, once."""

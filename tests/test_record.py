@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-import rerun.dataframe as rdf
+import rrd as rrd_file
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
@@ -171,11 +171,10 @@ def test_deployment_labels_robot_intv_and_preintv(tmp_path, weak_policy):
     assert (labels.round == 1).all() and labels.success is not None
     ds = LeRobotDataset("local/round1", root=root)
     assert len(ds) == classes.size and int(ds[0]["class"]) == classes[0]
-    recording = rdf.load_recording(rrd)
-    table = recording.view(index="frame", contents=INTV_COUNT_ENTITY).select().read_all()
-    assert table.num_rows == classes.size
-    logged = recording.view(index="frame", contents=CLASS_ENTITY).select().read_all()
-    assert logged.num_rows == classes.size
+    frames, _ = rrd_file.indexed(rrd, f"/{INTV_COUNT_ENTITY}", "Scalars:scalars", "frame")
+    assert frames.size == classes.size
+    logged, _ = rrd_file.indexed(rrd, f"/{CLASS_ENTITY}", "Scalars:scalars", "frame")
+    assert logged.size == classes.size
 
 
 def test_a_deployment_depends_on_its_seed_only(tmp_path, weak_policy):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rerun.dataframe as rdf
+import rrd as rrd_file
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.cli import main
@@ -175,8 +175,7 @@ def test_ablations_vary_one_setting_each(tiny_study):
         "### reaction delay",
     ):
         assert heading in report
-    recording = rdf.load_recording(out / "study.rrd")
-    paths = {str(c.entity_path) for c in recording.schema().component_columns()}
+    paths = rrd_file.entity_paths(out / "study.rrd")
     assert any(p.startswith("/timelines/sirius/seed_0") for p in paths)
     assert any(p.startswith("/timelines/reaction_5") for p in paths)
 
@@ -216,10 +215,7 @@ def test_an_archive_carries_the_results_over_sittings(tiny_study, tmp_path):
     before, after = (json.loads((d / "study.json").read_text()) for d in (out, later))
     assert after["methods"] == before["methods"] and after["ablations"] == before["ablations"]
     assert after["stages"]["finished"] == 19 and len(after["stages"]["from_archive"]) == 19
-    recording = rdf.load_recording(later / "study.rrd")
-    assert any(
-        str(c.entity_path).startswith("/timelines/iwr/seed_1") for c in recording.schema().component_columns()
-    )
+    assert any(p.startswith("/timelines/iwr/seed_1") for p in rrd_file.entity_paths(later / "study.rrd"))
     # A stage the archive lacks runs, with the archived stages whose data it needs; the rest do not.
     index = json.loads((archive / "archive.json").read_text())
     assert all(e["ran_commit"] and e["ran_commit"] == e["archived_commit"] for e in index["stages"].values())

@@ -8,11 +8,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import rerun as rr
-import rerun.dataframe as rdf
 from lerobot.datasets.lerobot_dataset import LeRobotDatasetMetadata
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from PIL import Image
 from round_datasets import CAMERA, EPISODES, FPS, write_camera_rounds, write_image_episode
+from rrd import entity_paths, indexed, static_row
 
 from lerobot_sirius.cli import main as cli
 from lerobot_sirius.data.labels import DataClass
@@ -35,19 +35,7 @@ def saved(root, tmp_path_factory):
     out = tmp_path_factory.mktemp("viz_out")
     rrd, png = out / "rounds.rrd", out / "timelines.png"
     assert cli(["viz", f"--dataset.root={root}", f"--save={rrd}", f"--png={png}"]) == 0
-    return rdf.load_recording(rrd), rrd, png
-
-
-def static_row(recording: rdf.Recording, entity: str) -> dict:
-    table = recording.view(index=None, contents=f"{entity}").select().read_all()
-    return {
-        name.split(":", 1)[1]: table.column(name)[0].as_py() for name in table.column_names if ":" in name
-    }
-
-
-def indexed(recording: rdf.Recording, entity: str, component: str, index: str) -> tuple[np.ndarray, list]:
-    table = recording.view(index=index, contents=entity).select().read_all()
-    return table.column(index).to_numpy(), table.column(f"{entity}:{component}").to_pylist()
+    return rrd, rrd, png
 
 
 def classes_by_episode(root) -> dict[int, list[int]]:
@@ -125,8 +113,8 @@ def test_rollout_streams_match_frames(root, saved):
 def test_episode_and_round_selection(root, tmp_path):
     rrd = tmp_path / "sel.rrd"
     assert cli(["viz", f"--dataset.root={root}", "--episodes=[2,5]", "--rollout=false", f"--save={rrd}"]) == 0
-    recording = rdf.load_recording(rrd)
-    entities = {c.entity_path for c in recording.schema().component_columns()}
+    recording = rrd
+    entities = entity_paths(rrd)
     assert {f"/{round_entity(1)}", f"/{round_entity(2)}"} <= entities
     assert f"/{round_entity(0)}" not in entities
     assert not any(e.startswith("/rollout") for e in entities)
@@ -214,7 +202,7 @@ def test_image_cameras_are_logged_per_frame(tmp_path):
     rrd = tmp_path / "images.rrd"
     assert cli(["viz", f"--dataset.root={root}", f"--save={rrd}"]) == 0
     index, blobs = indexed(
-        rdf.load_recording(rrd), "/rollout/observation.images.wrist", "EncodedImage:blob", "index"
+        rrd, "/rollout/observation.images.wrist", "EncodedImage:blob", "index"
     )
     assert index.tolist() == list(range(5))
     brightness = [np.asarray(Image.open(io.BytesIO(bytes(b[0])))).mean() for b in blobs]
