@@ -193,3 +193,44 @@ def test_import_turns_a_lerobot_record_dataset_into_round_zero_demos(tmp_path, c
         np.testing.assert_array_equal(np.stack(before.hf_dataset[key]), np.stack(after.hf_dataset[key]))
     assert main(["import", f"--dataset.root={out}", f"--output.root={tmp_path / 'again'}"]) == 1
     assert "already a Sirius round dataset" in capsys.readouterr().err
+
+
+# What LeRobot 0.7's ``lerobot-rollout --strategy.type=dagger`` adds to the dataset it records.
+DAGGER_FEATURES = {"intervention": {"dtype": "bool", "shape": (1,), "names": None}}
+
+
+def test_the_dagger_feature_is_the_one_lerobot_rollout_records():
+    configs = pytest.importorskip("lerobot.rollout.configs", reason="lerobot-rollout is LeRobot 0.7's")
+    assert configs.DAggerStrategyConfig().extra_dataset_features() == DAGGER_FEATURES
+
+
+def test_import_turns_a_dagger_rollout_dataset_into_a_deployment_round(tmp_path, capsys):
+    features = {
+        "observation.state": {"dtype": "float32", "shape": (3,), "names": None},
+        "action": {"dtype": "float32", "shape": (2,), "names": None},
+        **DAGGER_FEATURES,
+    }
+    recorded = LeRobotDataset.create("user/dagger", fps=10, features=features, root=tmp_path / "dagger",
+                                     use_videos=False)  # fmt: skip
+    flags = [[False] * 20 + [True] * 5 + [False] * 5, [True] * 3 + [False] * 7]
+    rng = np.random.default_rng(0)
+    for episode in flags:
+        for flag in episode:
+            recorded.add_frame({"observation.state": rng.standard_normal(3).astype(np.float32),
+                                "action": rng.standard_normal(2).astype(np.float32), "task": "pick",
+                                "intervention": np.array([flag])})  # fmt: skip
+        recorded.save_episode()
+    recorded.finalize()
+    source = f"--dataset.root={tmp_path / 'dagger'}"
+    assert main(["import", source, "--dataset.repo_id=user/dagger", f"--output.root={tmp_path / 'x'}"]) == 1
+    assert "give --round=N" in capsys.readouterr().err
+    out = tmp_path / "round2"
+    assert main(["import", source, "--dataset.repo_id=user/dagger", f"--output.root={out}", "--round=2",
+                 "--preintv_frames=4"]) == 0  # fmt: skip
+    assert "2 episodes, 40 frames, 8 INTV, round 2" in capsys.readouterr().out
+    labels = read_labels(out)
+    first = [R] * 16 + [P] * 4 + [I] * 5 + [R] * 5
+    assert labels.data_class.tolist() == first + [I] * 3 + [R] * 7  # no PREINTV before frame 0
+    assert labels.round.tolist() == [2] * 40
+    kept = LeRobotDataset("local/round2", root=out).hf_dataset["intervention"]
+    assert [bool(np.asarray(v).reshape(-1)[0]) for v in kept] == flags[0] + flags[1]

@@ -1,10 +1,13 @@
-"""A LeRobotDataset recorded without Sirius (``lerobot-record``, a hub dataset) as a round-0 dataset.
+"""A LeRobotDataset recorded without Sirius as a round dataset.
 
-Every frame of such a dataset is a demonstration: the person drove the robot throughout. Importing
-adds the ``class`` column (all DEMO) and the ``round`` column (all 0) with LeRobot's own
-``dataset_tools.add_features``, which copies the data, videos and metadata and keeps every recorded
-feature as it is; nothing is re-encoded. The result trains, evaluates and enters the memory like a
-dataset that ``lerobot-sirius record`` wrote.
+Two kinds are imported. A dataset of ``lerobot-record`` (or a hub dataset) is round-0 demonstrations:
+the person drove the robot throughout, so every frame is DEMO. A dataset of LeRobot 0.7's
+``lerobot-rollout --strategy.type=dagger`` is a deployment round: its ``intervention`` column tells
+the person's frames (INTV) from the policy's (ROBOT), PREINTV is derived from those as at recording
+time, and the round number is the caller's. Importing adds the ``class`` and ``round`` columns with
+LeRobot's own ``dataset_tools.add_features``, which copies the data, videos and metadata and keeps
+every recorded feature as it is; nothing is re-encoded. The result trains, evaluates and enters the
+memory like a dataset that ``lerobot-sirius record`` wrote.
 """
 
 from __future__ import annotations
@@ -15,9 +18,9 @@ import numpy as np
 from lerobot.datasets.dataset_tools import add_features
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sirius.data.keys import CLASS_FEATURE
-from lerobot_sirius.data.labels import DataClass
-from lerobot_sirius.data.round_dataset import LABEL_FEATURES, load_info
+from lerobot_sirius.data.keys import CLASS_FEATURE, INTERVENTION_FEATURE, ROUND_FEATURE
+from lerobot_sirius.data.labels import DataClass, relabel_episodes
+from lerobot_sirius.data.round_dataset import DEFAULT_PREINTV_FRAMES, LABEL_FEATURES, load_info, read_columns
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import local_repo_id
 
@@ -27,17 +30,61 @@ def is_round_dataset(root: Path) -> bool:
     return CLASS_FEATURE in load_info(root)["features"]
 
 
-def import_demonstrations(root: Path, repo_id: str, output: Path, output_repo_id: str | None = None) -> Path:
-    """Write the dataset at ``root`` to ``output`` as round-0 demonstrations; returns ``output``."""
-    if is_round_dataset(root):
-        raise SiriusDataError(f"{root}: already a Sirius round dataset (it has a '{CLASS_FEATURE}' feature)")
+def is_dagger_dataset(root: Path) -> bool:
+    """Whether the dataset at ``root`` has LeRobot 0.7's DAgger ``intervention`` column."""
+    return INTERVENTION_FEATURE in load_info(root)["features"]
+
+
+def dagger_classes(root: Path, preintv_frames: int) -> np.ndarray:
+    """Every frame's class from the ``intervention`` column: INTV, ROBOT, and PREINTV derived."""
+    columns = read_columns(root, ["episode_index", INTERVENTION_FEATURE])
+    intervened = np.asarray(columns[INTERVENTION_FEATURE]).reshape(len(columns["index"]), -1)[:, 0]
+    classes = np.where(intervened.astype(bool), DataClass.INTV, DataClass.ROBOT)
+    return relabel_episodes(classes, columns["episode_index"], preintv_frames)
+
+
+def write_labelled(
+    root: Path, repo_id: str, output: Path, output_repo_id: str | None, classes: np.ndarray, round_index: int
+) -> Path:
+    """Copy the dataset at ``root`` to ``output`` with the given ``class`` column and one round number."""
     if output.exists():
         raise SiriusDataError(f"--output.root={output} already exists; choose another folder")
     source = LeRobotDataset(repo_id, root=root)
-    frames = source.meta.total_frames
+    columns = {CLASS_FEATURE: classes, ROUND_FEATURE: np.full(classes.size, round_index)}
     labels = {
-        name: (np.full((frames, 1), DataClass.DEMO if name == CLASS_FEATURE else 0, dtype=np.int64), info)
-        for name, info in LABEL_FEATURES.items()
+        name: (columns[name].astype(np.int64).reshape(-1, 1), info) for name, info in LABEL_FEATURES.items()
     }
     add_features(source, labels, output_dir=output, repo_id=output_repo_id or local_repo_id(output))
     return output
+
+
+def check_not_labelled(root: Path) -> None:
+    if is_round_dataset(root):
+        raise SiriusDataError(f"{root}: already a Sirius round dataset (it has a '{CLASS_FEATURE}' feature)")
+
+
+def import_demonstrations(root: Path, repo_id: str, output: Path, output_repo_id: str | None = None) -> Path:
+    """Write the dataset at ``root`` to ``output`` as round-0 demonstrations; returns ``output``."""
+    check_not_labelled(root)
+    frames = load_info(root)["total_frames"]
+    return write_labelled(root, repo_id, output, output_repo_id, np.full(frames, DataClass.DEMO), 0)
+
+
+def import_dagger_round(
+    root: Path,
+    repo_id: str,
+    output: Path,
+    round_index: int,
+    output_repo_id: str | None = None,
+    preintv_frames: int = DEFAULT_PREINTV_FRAMES,
+) -> Path:
+    """Write a DAgger dataset (LeRobot 0.7's ``lerobot-rollout``) to ``output`` as round ``round_index``."""
+    check_not_labelled(root)
+    if not is_dagger_dataset(root):
+        raise SiriusDataError(f"{root}: no '{INTERVENTION_FEATURE}' feature, so not a DAgger dataset")
+    if round_index < 1:
+        raise SiriusDataError(
+            f"--round={round_index}: a DAgger dataset is a deployment round; give --round=1 or later"
+        )
+    classes = dagger_classes(root, preintv_frames)
+    return write_labelled(root, repo_id, output, output_repo_id, classes, round_index)

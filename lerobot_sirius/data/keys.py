@@ -14,6 +14,8 @@ ROUND_FEATURE = "round"
 SUCCESS_FEATURE = "next.success"
 # Leader-arm handover ramp frames (docs/hardware.md, "Handover"); only datasets recorded with a leader arm.
 HANDOVER_FEATURE = "handover"
+# LeRobot 0.7's ``lerobot-rollout --strategy.type=dagger``: True on the frames a person drove.
+INTERVENTION_FEATURE = "intervention"
 LOSS_WEIGHT_KEY = "loss_weight"
 # Batch key of each transition's reward from the labels, for offline-RL policies (``data/rewards.py``).
 REWARD_KEY = "sirius_reward"
