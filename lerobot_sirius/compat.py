@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata
+import json
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -174,6 +176,21 @@ def drop_queued_actions(policy) -> None:
 NEW_POLICY_CONFIG_KEYS = ("dtype", "pretrained_revision")
 
 
+def policy_config(path: str | Path, **kwargs: Any):
+    """``PreTrainedConfig.from_pretrained`` of a saved policy folder; under 0.4.4 a ``config.json``
+    that 0.7 saved is read without the keys 0.7 added."""
+    from lerobot.configs.policies import PreTrainedConfig
+
+    config_file = Path(path) / "config.json"
+    saved = json.loads(config_file.read_text()) if config_file.is_file() else {}
+    if NEW_LEROBOT or not any(key in saved for key in NEW_POLICY_CONFIG_KEYS):
+        return PreTrainedConfig.from_pretrained(path, **kwargs)
+    with tempfile.TemporaryDirectory() as stripped:
+        kept = {key: value for key, value in saved.items() if key not in NEW_POLICY_CONFIG_KEYS}
+        (Path(stripped) / "config.json").write_text(json.dumps(kept))
+        return PreTrainedConfig.from_pretrained(stripped, **kwargs)
+
+
 # ---- datasets -------------------------------------------------------------------------------------
 
 
@@ -194,15 +211,14 @@ def open_for_append(repo_id: str, root: Path, image_writer_threads: int):
     return dataset
 
 
-def seal(dataset, last_episode: dict, image_writer_threads: int) -> None:
-    """Finalize ``dataset`` (every file complete on disk) and keep it open for the next episode.
+def reopen(dataset, last_episode: dict, image_writer_threads: int) -> None:
+    """Open a dataset that was just finalized (every file complete on disk) for the next episode.
 
     The next episode goes into new data, metadata and video files, the way LeRobot resumes a
     dataset; only ``last_episode`` (the metadata row of the last saved episode) is what LeRobot's
     resume reads, so it is set instead of reloading every episode. 0.7's ``finalize()`` is terminal,
     so a fresh writer (and image writer) replaces the finalized one.
     """
-    dataset.finalize()
     dataset.meta.latest_episode = None
     dataset.meta.episodes = [last_episode]
     if not NEW_LEROBOT:

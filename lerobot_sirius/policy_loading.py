@@ -14,12 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from lerobot.utils.constants import ACTION
 
-from lerobot_sirius.compat import drop_queued_actions, predict_action
+from lerobot_sirius.compat import drop_queued_actions, policy_config, predict_action
 from lerobot_sirius.errors import SiriusDataError
 
 CONFIG_FILE = "config.json"
@@ -47,7 +46,7 @@ class LoadedPolicy:
 
     def __init__(self, path: str | Path, device: str = "cpu"):
         path = check_policy_path(path)
-        config = PreTrainedConfig.from_pretrained(path)
+        config = policy_config(path)
         config.pretrained_path = path
         config.device = device
         self.config = config

@@ -15,9 +15,9 @@ from pathlib import Path
 import draccus
 from accelerate import PartialState
 from lerobot.configs import parser
-from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.constants import PRETRAINED_MODEL_DIR
 
+from lerobot_sirius.compat import policy_config
 from lerobot_sirius.training import SIRIUS_CONFIG_NAME, TrainConfig, last_checkpoint, train
 
 
@@ -33,7 +33,7 @@ def parse_config(argv: list[str]) -> TrainConfig:
         config_path = last_checkpoint(Path(output_dir)) / PRETRAINED_MODEL_DIR / SIRIUS_CONFIG_NAME
     cfg = draccus.parse(config_class=TrainConfig, config_path=config_path, args=args)
     if policy_path:
-        cfg.policy = PreTrainedConfig.from_pretrained(policy_path, cli_overrides=overrides)
+        cfg.policy = policy_config(policy_path, cli_overrides=overrides)
         cfg.policy.pretrained_path = Path(policy_path)
     return cfg
 

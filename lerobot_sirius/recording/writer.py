@@ -28,7 +28,7 @@ import pyarrow.parquet as pq
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.utils.utils import SuppressProgressBars
 
-from lerobot_sirius.compat import DEFAULT_FEATURES, close_dataset, episode_buffer, open_for_append, seal
+from lerobot_sirius.compat import DEFAULT_FEATURES, close_dataset, episode_buffer, open_for_append, reopen
 from lerobot_sirius.data.keys import SUCCESS_FEATURE
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import (
@@ -145,7 +145,8 @@ class RoundWriter:
     def _seal(self) -> None:
         # LeRobot's resume path reads only the last episode's row (its file indices, its end index);
         # reloading all episode metadata with load_episodes after each episode costs O(episodes).
-        seal(self.dataset, last_episode_row(self.root), self.image_writer_threads)
+        self.dataset.finalize()
+        reopen(self.dataset, last_episode_row(self.root), self.image_writer_threads)
         seal_info(self.root)
 
     def close(self) -> None:
@@ -246,8 +247,9 @@ def repair(root: str | Path) -> list[str]:
     fixed: list[str] = []
     images = root / "images"
     if images.exists():
-        shutil.rmtree(images)
-        fixed.append("removed temporary images of an unfinished episode")
+        if any(path.is_file() for path in images.rglob("*")):
+            fixed.append("removed temporary images of an unfinished episode")
+        shutil.rmtree(images)  # LeRobot 0.7 leaves the empty folders of saved episodes
     for temp in sorted(root.glob(f"{tempfile.gettempprefix()}*")):
         if temp.is_dir():
             shutil.rmtree(temp)
