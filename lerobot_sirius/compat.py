@@ -194,6 +194,24 @@ def policy_config(path: str | Path, **kwargs: Any):
 # ---- datasets -------------------------------------------------------------------------------------
 
 
+def lerobot_env(env_config, n_envs: int = 1):
+    """The one vector env LeRobot's ``make_env`` builds for a single-task config (0.4.4 keys it by env
+    type, 0.7 by task)."""
+    from lerobot.envs.factory import make_env
+
+    (envs,) = make_env(env_config, n_envs=n_envs).values()
+    return envs[0]
+
+
+def env_batch(observation: dict) -> dict:
+    """A vector env's observation as LeRobot's policy batch (0.7's envs already name the features)."""
+    if NEW_LEROBOT:
+        return {key: torch.as_tensor(value) for key, value in observation.items()}
+    from lerobot.envs.utils import preprocess_observation
+
+    return preprocess_observation(observation)
+
+
 def episode_buffer(dataset) -> dict | None:
     """The frames of the episode being recorded (0.7 keeps them on the dataset's writer)."""
     return dataset.writer.episode_buffer if NEW_LEROBOT else dataset.episode_buffer
@@ -247,6 +265,15 @@ def close_dataset(dataset) -> None:
     dataset.finalize()
     if not NEW_LEROBOT:
         dataset.stop_image_writer()
+
+
+def lerobot_info(info: dict):
+    """An ``info.json`` dict as LeRobot's functions take it (0.7: a ``DatasetInfo``)."""
+    if not NEW_LEROBOT:
+        return info
+    from lerobot.datasets.utils import DatasetInfo
+
+    return DatasetInfo.from_dict(info)
 
 
 def info_dict(meta) -> dict:

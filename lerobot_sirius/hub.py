@@ -28,7 +28,7 @@ from huggingface_hub.errors import (
 from lerobot.datasets.lerobot_dataset import CODEBASE_VERSION, LeRobotDataset
 from lerobot.datasets.utils import create_lerobot_dataset_card
 
-from lerobot_sirius.compat import HUB_LOGIN_COMMAND, hub_connection_errors, info_dict
+from lerobot_sirius.compat import HUB_LOGIN_COMMAND, hub_connection_errors, info_dict, lerobot_info
 from lerobot_sirius.data.frames import EpisodeTable
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import check_label_features, load_info, read_labels
@@ -144,7 +144,7 @@ def push_dataset(
     check_label_features(info, root)
     card = create_lerobot_dataset_card(
         tags=CARD_TAGS,
-        dataset_info=info,
+        dataset_info=lerobot_info(info),
         license="apache-2.0",
         repo_id=repo_id,
         dataset_description=sirius_card_description(root),

@@ -322,7 +322,6 @@ def point_client_at(monkeypatch, url: str, token: str | None) -> None:
     offline adapter; all of them are patched and the sessions reset.
     """
     from huggingface_hub import constants, file_download
-    from huggingface_hub.utils import reset_sessions
 
     monkeypatch.setenv("HF_ENDPOINT", url)
     monkeypatch.setenv("HF_HUB_OFFLINE", "0")
@@ -335,7 +334,17 @@ def point_client_at(monkeypatch, url: str, token: str | None) -> None:
     template = url + "/{repo_id}/resolve/{revision}/{filename}"
     monkeypatch.setattr(constants, "ENDPOINT", url)
     monkeypatch.setattr(constants, "HUGGINGFACE_CO_URL_TEMPLATE", template)
-    monkeypatch.setattr(file_download, "HUGGINGFACE_CO_URL_TEMPLATE", template)
+    monkeypatch.setattr(file_download, "HUGGINGFACE_CO_URL_TEMPLATE", template, raising=False)  # before 1.0
     monkeypatch.setattr(constants, "HF_HUB_OFFLINE", False)
     monkeypatch.setattr(constants, "HF_HUB_DISABLE_TELEMETRY", True)
     reset_sessions()
+
+
+def reset_sessions() -> None:
+    """Drop huggingface_hub's cached HTTP client (requests' sessions before 1.0, httpx's from 1.0)."""
+    from huggingface_hub import utils
+
+    if hasattr(utils, "reset_sessions"):
+        utils.reset_sessions()
+    else:
+        utils.close_session()

@@ -3,9 +3,9 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from lerobot.envs.factory import make_env
-from lerobot.envs.utils import env_to_policy_features, preprocess_observation
+from lerobot.envs.utils import env_to_policy_features
 
+from lerobot_sirius.compat import env_batch, lerobot_env
 from lerobot_sirius.envs import RobosuiteEnvConfig
 from lerobot_sirius.envs.robosuite_env import (
     ENV_STATE_DIMS,
@@ -105,13 +105,14 @@ def test_unknown_task_or_camera_is_a_one_line_error():
 
 def test_lerobot_make_env_and_policy_features():
     cfg = RobosuiteEnvConfig(task="Lift", episode_length=4, render_mode=None)
-    vec = make_env(cfg, n_envs=1)["robosuite"][0]
+    vec = lerobot_env(cfg, n_envs=1)
     obs, _ = vec.reset(seed=[3])
-    batch = preprocess_observation(obs)
+    batch = env_batch(obs)
     assert batch["observation.state"].shape == (1, 9)
     assert batch["observation.environment_state"].shape == (1, 10)
     assert vec.call("_max_episode_steps") == (4,)
-    assert vec.call("task_description") == ("lift the cube",)
+    # LeRobot 0.7 names a vector env's task after its suite entry
+    assert vec.call("task_description") in (("lift the cube",), ("Lift",))
     _, _, _, _, info = vec.step(np.zeros((1, 7)))
     assert "is_success" in info
     expected = {"action", "observation.state", "observation.environment_state"}

@@ -8,8 +8,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 import torch
-from hub_server import HubServer, point_client_at
-from huggingface_hub.utils import reset_sessions
+from hub_server import HubServer, point_client_at, reset_sessions
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import make_pre_post_processors
 from round_datasets import write_camera_rounds
