@@ -101,6 +101,13 @@ def pipeline_kwargs(tracker: Any) -> dict[str, Any]:
     return {"wandb": tracker, "eval_freq": 0}
 
 
+# ``lerobot-train`` flags for a run with no evaluation in a simulator and no tracker (0.7 renamed the
+# first and turns trackio on by default).
+LEROBOT_TRAIN_QUIET_FLAGS = (
+    ("--env_eval_freq=0", "--trackio.enable=false") if NEW_LEROBOT else ("--eval_freq=0",)
+)
+
+
 def make_tracker_logger(lerobot_cfg: Any) -> Any | None:
     """The tracker's logger for a run whose ``--tracker.enable`` is set (``log_dict``, ``log_policy``)."""
     if NEW_LEROBOT:

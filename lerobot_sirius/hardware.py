@@ -19,6 +19,8 @@ from lerobot_sirius.errors import SiriusDataError
 # SO-100 and SO-101 share the Feetech SDK, Koch and OMX the Dynamixel one).
 MODULE_EXTRAS: dict[str, str] = {
     "scservo_sdk": "so101",
+    # LeRobot 0.7 drives Feetech and Dynamixel buses through rustypot (its serial-motors extra).
+    "rustypot": "so101",
     "dynamixel_sdk": "koch",
     "placo": "kinematics",
     "hid": "spacemouse",
@@ -48,6 +50,16 @@ def device_label(flag: str, config: Any) -> str:
     return f"{flag}.port={port}" if port else f"{flag}.type={config.type}"
 
 
+def missing_module(error: ImportError) -> str | None:
+    """The package an import error says is missing: a failed import (LeRobot 0.4.4, which re-raises
+    some), or LeRobot 0.7's "'<package>' is required but not installed"."""
+    missing = error if isinstance(error, ModuleNotFoundError) else error.__cause__
+    if isinstance(missing, ModuleNotFoundError):
+        return (missing.name or "").split(".")[0]
+    required = re.match(r"'([\w.-]+)' is required but not installed", str(error))
+    return required.group(1) if required else None
+
+
 @contextmanager
 def device_errors(device: str) -> Iterator[None]:
     """Turn a missing SDK or an unreachable device inside the block into one line naming ``device``
@@ -55,10 +67,9 @@ def device_errors(device: str) -> Iterator[None]:
     try:
         yield
     except ImportError as e:
-        missing = e if isinstance(e, ModuleNotFoundError) else e.__cause__  # LeRobot re-raises some
-        if not isinstance(missing, ModuleNotFoundError):
+        module = missing_module(e)
+        if module is None:
             raise
-        module = (missing.name or "").split(".")[0]
         hint = install_hint(module)
         raise SiriusDataError(f"{device} needs the Python package '{module}': {hint}") from None
     except (ConnectionError, OSError) as e:

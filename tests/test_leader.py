@@ -16,6 +16,7 @@ import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.cli import main
+from lerobot_sirius.compat import NEW_LEROBOT
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.data.sampler import SiriusSampler
@@ -38,6 +39,17 @@ FPS, SECONDS = 20, 1.5  # 30 frames per episode
 FRAMES = round(FPS * SECONDS)
 RAMP = 4.0
 FAR = [40.0, -20.0, 30.0, 10.0, -10.0, 20.0]  # the leader's pose, far from the follower's zeros
+
+
+def hide_package(monkeypatch, name: str) -> str:
+    """Make ``name`` look uninstalled: LeRobot 0.4.4 imports it (so a None module fails), LeRobot 0.7
+    asks its cached availability check first."""
+    if NEW_LEROBOT:
+        from lerobot.utils import import_utils
+
+        monkeypatch.setitem(import_utils._require_package_cache, name, False)
+    monkeypatch.setitem(sys.modules, name, None)
+    return name
 
 
 def leader(script=None, presses=None, **takeover) -> GatedFakeLeaderConfig:
@@ -195,12 +207,12 @@ def test_no_serial_port_is_one_line_naming_the_port(tmp_path, capsys):
 
 
 def test_a_missing_motor_sdk_is_one_line_with_the_extra_to_install(tmp_path, capsys, monkeypatch):
-    monkeypatch.setitem(sys.modules, "scservo_sdk", None)
+    sdk = hide_package(monkeypatch, "rustypot" if NEW_LEROBOT else "scservo_sdk")
     line = one_line_error(capsys, record_args(
         tmp_path, "--robot.type=so101_follower", "--robot.port=/dev/ttyACM0", "--teleop.type=so101_leader",
         "--teleop.port=/dev/ttyACM1",
     ))  # fmt: skip
-    assert "'scservo_sdk'" in line and "pip install 'lerobot-sirius[so101]'" in line
+    assert f"'{sdk}'" in line and "pip install 'lerobot-sirius[so101]'" in line
 
 
 def test_keys_without_a_display_need_the_motion_rule(tmp_path, capsys, monkeypatch):
@@ -350,7 +362,7 @@ def test_a_missing_placo_is_one_line_with_the_extra_to_install(tmp_path, capsys,
     urdf = tmp_path / "arm.urdf"
     links = "".join(f'<link name="{n}">{INERTIAL}</link>' for n in ("l1", "l2", "l3", "jaw"))
     urdf.write_text(ARM_URDF.format(links=links))
-    monkeypatch.setitem(sys.modules, "placo", None)
+    hide_package(monkeypatch, "placo")
     line = one_line_error(capsys, record_args(
         tmp_path, "--robot.type=fake_joint_follower", f"--robot.joints=[{','.join(ARM_JOINTS)}]",
         "--teleop.type=scripted", f"--kinematics.urdf_path={urdf}",

@@ -15,6 +15,7 @@ from lerobot.policies.factory import make_pre_post_processors
 from safetensors.torch import load_file
 
 from lerobot_sirius.cli import main
+from lerobot_sirius.compat import LEROBOT_TRAIN_QUIET_FLAGS
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.data.weighting import WeightingConfig
@@ -268,7 +269,7 @@ def test_lerobot_train_finds_the_plugin_and_we_fine_tune_its_checkpoint(tmp_path
     root = conflicting  # shared, read-only
     out = tmp_path / "lerobot"
     common = ["--dataset.repo_id=local/test", f"--dataset.root={root}", "--steps=2", "--batch_size=4",
-              "--num_workers=0", "--save_freq=2", "--eval_freq=0"]  # fmt: skip
+              "--num_workers=0", "--save_freq=2", *LEROBOT_TRAIN_QUIET_FLAGS]  # fmt: skip
     done = lerobot_train("--policy.type=bc_rnn", "--policy.device=cpu", "--policy.push_to_hub=false",
                          "--policy.rnn_hidden_dim=16", f"--output_dir={out}", *common)  # fmt: skip
     assert done.returncode == 0, done.stderr[-2000:]
@@ -354,7 +355,7 @@ def test_lerobot_train_fine_tunes_a_sirius_checkpoint(tmp_path, conflicting):
         "--batch_size=4",
         "--num_workers=0",
         "--save_freq=2",
-        "--eval_freq=0",
+        *LEROBOT_TRAIN_QUIET_FLAGS,
     )
     assert done.returncode == 0, done.stderr[-2000:]
     assert (
