@@ -277,7 +277,9 @@ def test_repair_drops_a_half_saved_episode(tmp_path, demos):
     shutil.copy(data[-1], data[-1].with_name("file-009.parquet"))
     meta = sorted(root.glob("meta/episodes/*/*.parquet"))
     meta[-1].with_name("file-009.parquet").write_bytes(meta[-1].read_bytes()[:100])
-    (root / "images" / "observation.images.agentview").mkdir(parents=True)
+    images = root / "images" / "observation.images.agentview" / "episode-000002"
+    images.mkdir(parents=True)
+    (images / "frame-000000.png").write_bytes(b"")
     (root / "tmpab12cd").mkdir()  # LeRobot encodes each video in a temporary folder under the root
     info = json.loads((root / "meta" / "info.json").read_text())
     info["total_episodes"] += 1
