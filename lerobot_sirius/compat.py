@@ -53,10 +53,11 @@ MOVED: dict[str, tuple[str, str]] = {
     "dataset_to_policy_features": ("lerobot.datasets.utils", "lerobot.utils.feature_utils"),
     "cycle": ("lerobot.datasets.utils", "lerobot.utils.utils"),
     "DEFAULT_FEATURES": ("lerobot.datasets.utils", "lerobot.utils.constants"),
-    "init_keyboard_listener": ("lerobot.utils.control_utils", "lerobot.utils.keyboard_input"),
 }
 # Names one release has and the other does not (module, name); used here only, behind a function.
 REMOVED: tuple[tuple[str, str], ...] = (
+    ("lerobot.utils.control_utils", "init_keyboard_listener"),
+    ("lerobot.utils.keyboard_input", "init_keyboard_listener"),
     ("lerobot.utils.train_utils", "load_training_state"),
     ("lerobot.configs.default", "WandBConfig"),
     ("lerobot.rl.wandb_utils", "WandBLogger"),
@@ -196,6 +197,18 @@ def policy_config(path: str | Path, **kwargs: Any):
         kept = {key: value for key, value in saved.items() if key not in NEW_POLICY_CONFIG_KEYS}
         (Path(stripped) / "config.json").write_text(json.dumps(kept))
         return PreTrainedConfig.from_pretrained(stripped, **kwargs)
+
+
+def keyboard_listener(reserved_keys: set[str]) -> tuple[Any, dict[str, bool]]:
+    """LeRobot's session-key listener (arrows and esc; 0.7 also n, r, q, and reads the terminal when
+    there is no display) and its event flags; 0.7 is told to ignore the operator's own keys."""
+    if NEW_LEROBOT:
+        from lerobot.utils.keyboard_input import init_keyboard_listener
+
+        return init_keyboard_listener(reserved_keys=sorted(reserved_keys))
+    from lerobot.utils.control_utils import init_keyboard_listener
+
+    return init_keyboard_listener()
 
 
 # ---- datasets -------------------------------------------------------------------------------------

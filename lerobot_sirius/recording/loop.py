@@ -33,7 +33,7 @@ from lerobot_sirius.compat import (
     build_dataset_frame,
     combine_feature_dicts,
     hw_to_dataset_features,
-    init_keyboard_listener,
+    keyboard_listener,
 )
 from lerobot_sirius.data.keys import HANDOVER_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
@@ -389,7 +389,7 @@ def session_keys(teleop: GatedTeleoperator) -> tuple[Any, dict[str, bool]]:
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         print("no display (DISPLAY is unset): the arrow and esc keys are off; Ctrl-C stops the session")
         return None, keys
-    return init_keyboard_listener()
+    return keyboard_listener(teleop.reserved_keys())
 
 
 def print_bindings(teleop: GatedTeleoperator, keyboard: bool) -> None:

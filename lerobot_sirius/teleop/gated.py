@@ -97,3 +97,8 @@ class GatedTeleoperator(Teleoperator, abc.ABC):
     def bindings(self) -> dict[str, str]:
         """Human-readable controls, printed by the record loop at start (default: none)."""
         return {}
+
+    def reserved_keys(self) -> set[str]:
+        """Keyboard keys the device reads itself, which the session-key listener must ignore (LeRobot
+        0.7's listener also takes n, r and q as next, re-record and quit; default: none)."""
+        return set()

@@ -121,6 +121,10 @@ class KeyboardGatedTeleop(GatedTeleoperator):
     def wants_session_keys(self) -> bool:
         return True
 
+    def reserved_keys(self) -> set[str]:
+        cfg = self.config
+        return {cfg.take_key, cfg.gripper_key, cfg.success_key, cfg.failure_key, *cfg.motion_keys}
+
     def bindings(self) -> dict[str, str]:
         cfg = self.config
         return {

@@ -163,6 +163,9 @@ class EndEffectorOnJoints(GatedTeleoperator):
     def bindings(self) -> dict[str, str]:
         return self.device.bindings()
 
+    def reserved_keys(self) -> set[str]:
+        return self.device.reserved_keys()
+
 
 def kinematics_pipeline(cfg: KinematicsConfig, motors: list[str]):
     """LeRobot's end-effector-delta-to-joints processor pipeline for ``motors`` (placo on the URDF)."""

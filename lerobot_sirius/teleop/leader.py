@@ -216,6 +216,10 @@ class LeaderArmTeleop(GatedTeleoperator):
     def wants_session_keys(self) -> bool:
         return isinstance(self.config.switch, KeyboardTeleopConfig)
 
+    def reserved_keys(self) -> set[str]:
+        cfg = self.config
+        return {cfg.take_key, cfg.success_key, cfg.failure_key, cfg.estop_key}
+
     def bindings(self) -> dict[str, str]:
         cfg = self.config
         moved = "" if cfg.motion_threshold is None else f" (or move the leader by {cfg.motion_threshold:g})"
