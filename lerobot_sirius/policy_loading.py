@@ -12,19 +12,18 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from lerobot.configs.policies import PreTrainedConfig
 from lerobot.configs.types import FeatureType
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 from lerobot.utils.constants import ACTION
-from lerobot.utils.control_utils import predict_action
 
+from lerobot_sirius.compat import policy_config, predict_action
 from lerobot_sirius.console import third_party_output
 from lerobot_sirius.errors import SiriusDataError
 
 CONFIG_FILE = "config.json"
 # Policies whose state is a recurrent memory of the whole episode (they are stepped every frame, the
 # operator's included); every other policy's state is a queue of planned actions (see
-# ``drop_queued_actions``).
+# ``on_takeover``).
 RECURRENT_TYPES = ("bc_rnn",)
 
 
@@ -47,7 +46,7 @@ class LoadedPolicy:
 
     def __init__(self, path: str | Path, device: str = "cpu"):
         path = check_policy_path(path)
-        config = PreTrainedConfig.from_pretrained(path)
+        config = policy_config(path)
         config.pretrained_path = path
         config.device = device
         self.config = config
@@ -92,10 +91,12 @@ class LoadedPolicy:
         """Whether the policy carries a recurrent state over the episode (stepped exactly once a frame)."""
         return self.config.type in RECURRENT_TYPES
 
-    def drop_queued_actions(self) -> None:
-        """Control changed hands: an action-chunking policy (ACT, Diffusion, ...) forgets the actions it
-        still has queued, planned for a state that no longer holds, so its next proposal is planned from
-        the observation it is given then. A recurrent policy keeps its state."""
+    def on_takeover(self) -> None:
+        """The operator took over: an action-chunking policy (ACT, Diffusion, ...) forgets its queued
+        actions and its observation history, both of a state that no longer holds; it is not stepped
+        until the hand-back, where it starts afresh from the current observation (a full reset under
+        either LeRobot version: 0.7's ``drop_queued_actions`` would keep Diffusion's stale history). A
+        recurrent policy keeps its state, which follows the episode."""
         if not self.recurrent:
             self.policy.reset()
 

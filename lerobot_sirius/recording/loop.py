@@ -7,7 +7,7 @@ take over, act, record the frame with its class (DEMO without a policy; INTV or 
 PREINTV is derived when the episode is saved. A recurrent policy (``bc_rnn``) is stepped exactly once
 a frame, the operator's frames included, so its state follows the episode and its reset schedule
 holds; at a hand-back it acts on the proposal it already made from this frame. An action-chunking
-policy drops its queued actions when the operator takes over (``LoadedPolicy.drop_queued_actions``),
+policy forgets its plan when the operator takes over (``LoadedPolicy.on_takeover``),
 is not asked while the operator drives (the operator is shown its last proposal), and at the
 hand-back plans once from the current observation, so the robot never executes a plan made before or
 during the intervention.
@@ -26,14 +26,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from lerobot.datasets.utils import build_dataset_frame, combine_feature_dicts, hw_to_dataset_features
 from lerobot.robots import make_robot_from_config
 from lerobot.robots.robot import Robot
 from lerobot.utils.constants import ACTION, OBS_STR
-from lerobot.utils.control_utils import init_keyboard_listener
 from tqdm import tqdm
 
 from lerobot_sirius.action_space import ACTION_NAMES
+from lerobot_sirius.compat import (
+    build_dataset_frame,
+    combine_feature_dicts,
+    hw_to_dataset_features,
+    keyboard_listener,
+)
 from lerobot_sirius.console import is_quiet
 from lerobot_sirius.data.keys import HANDOVER_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
@@ -288,7 +292,7 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
             operator_active = command.active
             with s.rate.phase("policy"):
                 if operator_active:
-                    s.policy.drop_queued_actions()
+                    s.policy.on_takeover()
                 elif not s.policy.recurrent:  # handed back: one plan, from this observation
                     proposal = s.policy.propose(obs_frame, s.task, s.robot.robot_type)
         action, data_class = choose_action(command, proposal, s.teleop, s.action_names)
@@ -389,7 +393,7 @@ def session_keys(teleop: GatedTeleoperator) -> tuple[Any, dict[str, bool]]:
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         print("no display (DISPLAY is unset): the arrow and esc keys are off; Ctrl-C stops the session")
         return None, keys
-    return init_keyboard_listener()
+    return keyboard_listener(teleop.reserved_keys())
 
 
 def print_bindings(teleop: GatedTeleoperator, keyboard: bool) -> None:
