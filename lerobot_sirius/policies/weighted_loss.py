@@ -95,7 +95,7 @@ def apply_loss_weights(policy, weighting: WeightingConfig) -> None:
 
         policy.forward = types.MethodType(forward, policy)
         return
-    if Scheme(weighting.scheme) is not Scheme.UNIFORM:
+    if Scheme(weighting.resolved().scheme) is not Scheme.UNIFORM:
         supported = ", ".join([*READS_LOSS_WEIGHTS, *WEIGHTED_LOSSES])
         raise SiriusDataError(
             f"--policy.type={kind}: its loss cannot take per-timestep Sirius weights (supported: "
