@@ -52,6 +52,12 @@ def t_interval(values: list[float], bounds: tuple[float, float] = RATE) -> Estim
     return Estimate(mean, max(bounds[0], mean - half), min(bounds[1], mean + half), int(x.size))
 
 
+def mean_per_state(outcomes: list[dict[Hashable, bool]]) -> dict[Hashable, float]:
+    """Each state's mean outcome over several evaluations on the same states (those all of them have)."""
+    states = sorted(set.intersection(*(set(o) for o in outcomes)))
+    return {s: sum(float(o[s]) for o in outcomes) / len(outcomes) for s in states}
+
+
 def paired_difference(a: dict[Hashable, bool], b: dict[Hashable, bool]) -> Estimate:
     """Mean per-state difference a - b over the states (trial seeds, or (seed, trial seed)) both have."""
     states = sorted(set(a) & set(b))

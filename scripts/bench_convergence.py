@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -100,9 +101,7 @@ def train_unit(unit: Unit, args: argparse.Namespace, demos: Path) -> Path:
     ))  # fmt: skip
     for checkpoint in (run / "checkpoints").iterdir():
         if checkpoint.name.isdigit() and int(checkpoint.name) not in steps:
-            for path in sorted(checkpoint.rglob("*"), reverse=True):
-                path.unlink() if path.is_file() else path.rmdir()
-            checkpoint.rmdir()
+            shutil.rmtree(checkpoint)
     (run / "done").touch()
     return run
 

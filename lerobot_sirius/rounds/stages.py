@@ -34,7 +34,7 @@ from lerobot_sirius.recording.writer import killed_in_creation
 from lerobot_sirius.references import PolicyRef, local_repo_id
 from lerobot_sirius.rounds.config import CheckpointChoice, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
-from lerobot_sirius.statistics import paired_difference, t_interval
+from lerobot_sirius.statistics import mean_per_state, paired_difference, t_interval
 from lerobot_sirius.stopping import EXIT_CODES, Interrupted
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
@@ -429,8 +429,7 @@ def last_k_summary(reports: list[dict]) -> dict:
     """The last checkpoints' evaluations (in step order) as one figure: their mean success with a 95 %
     t interval over the trial states, and whether the policy was still improving over them."""
     outcomes = [{e["seed"]: e["success"] for e in r["episodes"]} for r in reports]
-    states = sorted(set.intersection(*(set(o) for o in outcomes)))
-    per_state = t_interval([float(np.mean([o[s] for o in outcomes])) for s in states])
+    per_state = t_interval(list(mean_per_state(outcomes).values()))
     gain = paired_difference(outcomes[-1], outcomes[0]) if len(outcomes) > 1 else None
     return {
         "success_rate": per_state.mean,

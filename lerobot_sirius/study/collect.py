@@ -11,6 +11,7 @@ from pathlib import Path
 
 from lerobot_sirius.rounds.config import CheckpointChoice
 from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.statistics import mean_per_state
 from lerobot_sirius.study.archive import archived
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.plan import Kind, Stage, StudyLayout, build_plan
@@ -36,9 +37,8 @@ def trial_outcomes(evaluation: Path) -> Outcomes:
     result = json.loads(evaluation.read_text())
     if result.get("protocol") != CheckpointChoice.LAST_K:
         return {int(e["seed"]): bool(e["success"]) for e in result["report"][0]["episodes"]}
-    per_checkpoint = [{int(e["seed"]): float(e["success"]) for e in r["episodes"]} for r in result["report"]]
-    states = set.intersection(*(set(o) for o in per_checkpoint))
-    return {s: sum(o[s] for o in per_checkpoint) / len(per_checkpoint) for s in sorted(states)}
+    per_checkpoint = [{int(e["seed"]): bool(e["success"]) for e in r["episodes"]} for r in result["report"]]
+    return mean_per_state(per_checkpoint)
 
 
 def read_run(name: str, root: Path) -> RunResult:
