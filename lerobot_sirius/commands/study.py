@@ -3,6 +3,7 @@
 Rerunning the same command skips finished stages (docs/study.md). ``--only=<part or stage>`` runs one
 part or stage with the stages it needs, ``--dry_run`` lists the stages, ``--report_only`` reports on
 what has finished (also while it runs), ``--archive=DIR`` carries the results over sittings.
+``--launcher=ray`` runs the stages as Ray tasks (``--ray.address=auto`` joins a running cluster).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import draccus
 
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.plugins import register_lerobot_robots
+from lerobot_sirius.ray_session import ray_session
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.run_lock import run_lock
 from lerobot_sirius.study.archive import (
@@ -23,11 +25,13 @@ from lerobot_sirius.study.archive import (
     stages_to_run,
     to_restore,
 )
-from lerobot_sirius.study.config import StudyConfig
+from lerobot_sirius.study.config import Launcher, StudyConfig
 from lerobot_sirius.study.jobs import check_stage, stage_minutes
+from lerobot_sirius.study.ordering import run_plan
 from lerobot_sirius.study.plan import Stage, build_plan
+from lerobot_sirius.study.ray_launcher import RayLauncher
 from lerobot_sirius.study.report import commit, config_identity, sensitivity, write_report
-from lerobot_sirius.study.scheduler import run_plan
+from lerobot_sirius.study.scheduler import LocalLauncher
 
 CONFIG_PATH_FLAG = "--config_path="
 
@@ -49,6 +53,12 @@ def parse_args(argv: list[str]) -> StudyConfig:
     return cfg
 
 
+def at_once(cfg: StudyConfig) -> str:
+    if cfg.launcher == Launcher.LOCAL:
+        return f"{cfg.jobs} at a time"
+    return f"as Ray tasks on {cfg.ray.address or 'a Ray instance started here'}"
+
+
 def banner(
     cfg: StudyConfig, plan: list[Stage], todo: list[Stage], in_archive: set[str], restore: list[str]
 ) -> str:
@@ -58,13 +68,21 @@ def banner(
     return "\n".join([
         f"lerobot-sirius study: {part} on {cfg.base.env.task}, seeds {cfg.seeds}, methods {cfg.methods}, "
         f"{cfg.base.rounds} rounds",
-        f"  {len(plan)} stages, {cfg.jobs} at a time; output {cfg.output_dir} (rerun to resume)",
+        f"  {len(plan)} stages, {at_once(cfg)}; output {cfg.output_dir} (rerun to resume)",
         *([f"  {len(kept)} of them archived in {cfg.archive} (not run again)"] if kept else []),
         *([f"  data restored from the archive: {', '.join(restore)}"] if restore else []),
         f"  expected run time of the {len(todo)} stages to run: about "
         f"{sum(stage_minutes(cfg, s) for s in todo) / cfg.jobs / 60:.1f} h at --base.pace",
         *(f"  {line}" for line in sensitivity(cfg)),
     ])  # fmt: skip
+
+
+def run_stages(cfg: StudyConfig, todo: list[Stage]) -> str | None:
+    """``todo`` in dependency order on the chosen launcher; what failed, or None."""
+    if cfg.launcher == Launcher.LOCAL:
+        return run_plan(cfg, todo, LocalLauncher(cfg))
+    with ray_session(cfg.ray, "--launcher=ray") as ray:
+        return run_plan(cfg, todo, RayLauncher(cfg, ray))
 
 
 def main(argv: list[str]) -> int:
@@ -88,7 +106,7 @@ def main(argv: list[str]) -> int:
     if not cfg.report_only:
         with run_lock(cfg.output_dir):
             restore_stages(cfg, digest, restore)
-            failures = run_plan(cfg, todo)
+            failures = run_stages(cfg, todo)
     if cfg.archive is not None:
         added = export_stages(cfg, digest, commit())
         print(f"archived {len(added)} stage(s) in {cfg.archive}" + (f": {', '.join(added)}" if added else ""))

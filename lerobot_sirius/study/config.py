@@ -17,7 +17,15 @@ from lerobot_sirius.data.memory import Strategy
 from lerobot_sirius.data.weighting import Mode
 from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.policies.iql.configuration_iql import IQLConfig
+from lerobot_sirius.ray_session import RayConfig
 from lerobot_sirius.rounds.config import Method, RoundsConfig
+
+
+class Launcher(StrEnum):
+    """What runs the stages: processes on this machine, or tasks on a Ray cluster (docs/study.md)."""
+
+    LOCAL = "local"
+    RAY = "ray"
 
 
 class Part(StrEnum):
@@ -129,7 +137,12 @@ class StudyConfig:
     seed_offsets: SeedOffsets = field(default_factory=SeedOffsets)
     ablations: AblationsConfig = field(default_factory=AblationsConfig)
     pilot: PilotConfig = field(default_factory=PilotConfig)
-    # Stages run at once, each in its own process (one core each with ``base.torch_threads: 1``).
+    # ``local``: stages in processes on this machine, ``jobs`` at a time; ``ray``: Ray tasks, placed by
+    # the CPUs and GPU each asks for (``ray`` says where the cluster is).
+    launcher: str = Launcher.LOCAL.value
+    ray: RayConfig = field(default_factory=RayConfig)
+    # Stages run at once by the local launcher, each in its own process (one core each with
+    # ``base.torch_threads: 1``).
     jobs: int = 2
     # Run only these parts or stages (comma-separated, e.g. 'p_intv,modes' or 'iwr_seed_1') and the
     # stages they need.
@@ -155,6 +168,7 @@ class StudyConfig:
             raise SiriusDataError(
                 f"--ablations.seed={self.ablations.seed} is not one of --seeds={self.seeds}"
             )
+        check_choice(self.launcher, list(Launcher), "--launcher")
         if self.jobs < 1:
             raise SiriusDataError(f"--jobs={self.jobs} must be at least 1")
         if self.iql_policy.type != Method.IQL.value:

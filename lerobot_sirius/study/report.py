@@ -50,7 +50,8 @@ from lerobot_sirius.viz.timelines import log_timelines
 # Settings that change how or where a study runs, not what it computes: left out of the config's
 # hash (``base.pace`` only feeds the banner's run-time estimate).
 RUN_CONTROLS = (
-    "jobs", "only", "dry_run", "report_only", "archive", "output_dir", "base.output_dir", "base.pace"
+    "jobs", "launcher", "ray", "only", "dry_run", "report_only", "archive", "output_dir", "base.output_dir",
+    "base.pace",
 )  # fmt: skip
 # Settings added after studies were archived, with the value that computes what a study computed before
 # they existed: left out of the hash while they hold it, so those archives stay valid.

@@ -1,0 +1,109 @@
+"""``lerobot-sirius study --launcher=ray`` on a real Ray instance started by the command (2 CPUs): a
+failing stage is reported while the others finish, a SIGTERM stops the tasks and the rerun resumes, the
+tiny study gives the local launcher's figures, nothing of Ray outlives a command, and without Ray the
+flag is one line."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = REPO / "configs" / "study_tiny.yaml"
+ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
+RAY = ["--launcher=ray", "--ray.num_cpus=2"]
+# A warm start small enough for the default suite.
+SMALL = ["--base.warm_start.num_demos=2", "--base.eval.n_episodes=1"]
+
+
+def command(out: Path, *flags: str) -> list[str]:
+    study_flags = [f"--config_path={TINY}", f"--output_dir={out}", *flags]
+    return [sys.executable, "-m", "lerobot_sirius", "study", *study_flags]
+
+
+def study(out: Path, *flags: str, timeout: float = 1800) -> subprocess.CompletedProcess:
+    return subprocess.run(command(out, *flags), capture_output=True, text=True, timeout=timeout, env=ENV)
+
+
+def ray_processes() -> list[str]:
+    """Ray's own daemons still running on this machine, waiting a little for a shutdown to finish."""
+    deadline = time.monotonic() + 15
+    while True:
+        ps = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout.splitlines()
+        found = [line for line in ps if "raylet" in line or "gcs_server" in line]
+        if not found or time.monotonic() > deadline:
+            return found
+        time.sleep(0.5)
+
+
+def figures(out: Path) -> dict:
+    """What a study computed: its methods and ablations (not wall times, paths or how it ran)."""
+    summary = json.loads((out / "study.json").read_text())
+    return {key: summary[key] for key in ("config_sha256", "methods", "ablations", "measured_seed_sd")}
+
+
+def test_a_failing_stage_under_ray_is_reported_and_the_others_finish(tmp_path):
+    out = tmp_path / "study"
+    (out / "runs").mkdir(parents=True)
+    (out / "runs" / "warm_start_seed_1").write_text("a file where the stage's folder goes")
+    done = study(out, *RAY, *SMALL, "--only=warm_start_seed_0,warm_start_seed_1", timeout=600)
+    assert done.returncode == 1, done.stdout[-3000:] + done.stderr[-3000:]
+    assert "as Ray tasks on a Ray instance started here" in done.stdout
+    assert done.stderr.strip().splitlines()[-1].startswith(
+        "lerobot-sirius study: error: study: stage(s) ['warm_start_seed_1'] failed (0 skipped after them)"
+    )
+    assert (out / "stages" / "warm_start_seed_0.json").is_file()
+    assert not (out / "stages" / "warm_start_seed_1.json").exists()
+    assert "Error" in (out / "logs" / "warm_start_seed_1.log").read_text()
+    assert json.loads((out / "study.json").read_text())["stages"]["finished"] == 1
+    assert not ray_processes()
+
+
+def test_without_ray_the_launcher_flag_is_one_line(tmp_path):
+    hide_ray = "import sys; sys.modules['ray'] = None; from lerobot_sirius.cli import main; "
+    argv = ["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--launcher=ray", "--only=reaction"]
+    done = subprocess.run(
+        [sys.executable, "-c", hide_ray + f"sys.exit(main({argv!r}))"],
+        capture_output=True, text=True, timeout=300, env=ENV,
+    )  # fmt: skip
+    assert done.returncode == 1
+    assert done.stderr.strip() == (
+        "lerobot-sirius study: error: --launcher=ray needs Ray: pip install 'lerobot-sirius[ray]'"
+    )
+
+
+def test_a_bad_launcher_is_one_line(tmp_path):
+    done = study(tmp_path, "--launcher=slurm", "--dry_run", timeout=300)
+    assert done.returncode == 1 and "--launcher='slurm' is not one of ['local', 'ray']" in done.stderr
+
+
+@pytest.mark.slow
+def test_the_tiny_study_on_ray_stops_resumes_and_matches_the_local_launcher(tmp_path):
+    ray_out, local_out = tmp_path / "ray", tmp_path / "local"
+    log = open(tmp_path / "stopped.log", "w")  # noqa: SIM115 (closed below)
+    proc = subprocess.Popen(command(ray_out, *RAY), stdout=log, stderr=subprocess.STDOUT, env=ENV)
+    try:
+        deadline = time.monotonic() + 900
+        while not list(ray_out.glob("stages/*.json")) and time.monotonic() < deadline:
+            time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(120) == 143, (tmp_path / "stopped.log").read_text()[-3000:]
+    finally:
+        log.close()
+    assert "run the same command again to resume" in (tmp_path / "stopped.log").read_text()
+    assert not ray_processes()
+    finished = {p.name: p.read_text() for p in ray_out.glob("stages/*.json")}
+    assert 0 < len(finished) < 19
+    resumed = study(ray_out, *RAY)
+    assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
+    assert all((ray_out / "stages" / name).read_text() == text for name, text in finished.items())
+    assert not ray_processes()
+    local = study(local_out)
+    assert local.returncode == 0, local.stdout[-3000:] + local.stderr[-3000:]
+    assert figures(ray_out) == figures(local_out)
+    assert json.loads((ray_out / "study.json").read_text())["stages"]["finished"] == 19
