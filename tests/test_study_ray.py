@@ -83,6 +83,7 @@ def test_a_bad_launcher_is_one_line(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(3600)
 def test_the_tiny_study_on_ray_stops_resumes_and_matches_the_local_launcher(tmp_path):
     ray_out, local_out = tmp_path / "ray", tmp_path / "local"
     log = open(tmp_path / "stopped.log", "w")  # noqa: SIM115 (closed below)
