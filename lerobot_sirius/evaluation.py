@@ -1,8 +1,9 @@
 """Autonomous success of a policy (or of the scripted expert) in simulation, with a 95 % interval.
 
 Episodes run in worker processes (each builds its environment and actor once; with one worker, in
-this process). Episode ``i`` uses seed ``seed + i`` for the environment reset, the policy's sampling
-and the expert's style, so the result does not depend on the number of workers. LeRobot's own
+this process), or with ``--eval.backend=ray`` in Ray actors spread over a cluster. Episode ``i`` uses
+seed ``seed + i`` for the environment reset, the policy's sampling and the expert's style, so the
+result does not depend on the number of workers nor on where they run. LeRobot's own
 ``lerobot-eval`` batches environments in one process and reports no interval, hence this module; the
 policy itself is loaded by :mod:`lerobot_sirius.policy_loading`, with LeRobot's factories.
 """
@@ -15,6 +16,7 @@ import multiprocessing
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -23,9 +25,10 @@ from tqdm import tqdm
 
 from lerobot_sirius.console import inherit_console
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimEnvConfig
-from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.experts.style import ExpertStyleConfig
 from lerobot_sirius.policy_loading import check_policy_path
+from lerobot_sirius.ray_session import RayConfig, ray_session, wait_any
 from lerobot_sirius.references import PolicyRef
 from lerobot_sirius.stopping import worker_signals
 
@@ -42,11 +45,22 @@ class EvalPolicyArgs(PolicyRef):
     style: ExpertStyleConfig = field(default_factory=ExpertStyleConfig)
 
 
+class Backend(StrEnum):
+    """Where the workers run: processes on this machine, or Ray actors (``--ray.address``)."""
+
+    LOCAL = "local"
+    RAY = "ray"
+
+
 @dataclass
 class EvalSettings:
     n_episodes: int = 50
     n_workers: int = 1
     seed: int = 0
+    backend: str = Backend.LOCAL.value
+
+    def __post_init__(self) -> None:
+        check_choice(self.backend, list(Backend), "--eval.backend")
 
 
 @dataclass
@@ -55,6 +69,8 @@ class EvalCommandConfig:
     env: SimEnvConfig = field(default_factory=RobosuiteEnvConfig)
     policy: EvalPolicyArgs = field(default_factory=EvalPolicyArgs)
     eval: EvalSettings = field(default_factory=EvalSettings)
+    # The Ray cluster of ``--eval.backend=ray`` (none: an instance started here and stopped after).
+    ray: RayConfig = field(default_factory=RayConfig)
     json: bool = False  # print the result as JSON instead of a table
     output: Path | None = None  # also write the JSON result to this file
 
@@ -170,6 +186,39 @@ def run_episode(seed: int) -> EpisodeResult:
             return EpisodeResult(seed=seed, success=bool(info["is_success"]), length=length)
 
 
+class EpisodeWorker:
+    """A Ray actor holding one evaluation worker (its own process, environment and actor)."""
+
+    def __init__(self, env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs):
+        _init_worker(env_cfg, policy)
+
+    def run(self, seed: int) -> EpisodeResult:
+        return run_episode(seed)
+
+
+def ray_episodes(cfg: EvalCommandConfig, seeds: list[int], workers: int, bar: tqdm) -> list[EpisodeResult]:
+    """The episodes of ``seeds`` on ``workers`` Ray actors of one CPU each (no more than the cluster
+    has CPUs, so every actor starts), each handed the next seed as soon as it is free."""
+    with ray_session(cfg.ray, "--eval.backend=ray") as ray:
+        workers = max(1, min(workers, int(ray.cluster_resources().get("CPU", 1))))
+        actor = ray.remote(num_cpus=1)(EpisodeWorker)
+        idle = [actor.remote(cfg.env, cfg.policy) for _ in range(workers)]
+        queue, running, results = list(seeds), {}, []
+        try:
+            while queue or running:
+                while idle and queue:
+                    worker = idle.pop()
+                    running[worker.run.remote(queue.pop(0))] = worker
+                for ref in wait_any(ray, list(running)):
+                    idle.append(running.pop(ref))
+                    results.append(ray.get(ref))
+                    bar.update(1)
+        finally:
+            for worker in [*idle, *running.values()]:
+                ray.kill(worker)
+    return results
+
+
 def wilson_interval(successes: int, n: int) -> tuple[float, float]:
     """95 % Wilson score interval of a success rate (sensible at 0 % and 100 %, unlike the normal one)."""
     if n == 0:
@@ -191,6 +240,7 @@ def summarise(results: list[EpisodeResult], cfg: EvalCommandConfig, wall_s: floa
         "policy": EXPERT if cfg.policy.path is None else str(cfg.policy.path),
         "n_episodes": len(results),
         "n_workers": cfg.eval.n_workers,
+        "backend": cfg.eval.backend,
         "seed": cfg.eval.seed,
         "horizon": cfg.env.episode_length,
         "success_rate": successes / max(1, len(results)),
@@ -211,7 +261,10 @@ def run_eval(cfg: EvalCommandConfig, progress: bool = True) -> dict:
     workers = min(cfg.eval.n_workers, len(seeds))
     start = time.perf_counter()
     bar = {"total": len(seeds), "desc": "eval episodes", "disable": not progress}
-    if workers == 1:  # in this process: no worker start-up cost
+    if cfg.eval.backend == Backend.RAY:
+        with tqdm(**bar) as shown:
+            results = ray_episodes(cfg, seeds, workers, shown)
+    elif workers == 1:  # in this process: no worker start-up cost
         with local_worker(cfg.env, cfg.policy) as episode:
             results = list(tqdm(map(episode, seeds), **bar))
     else:

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from ray_daemons import left_running, ray_daemons
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "study_tiny.yaml"
@@ -30,17 +31,6 @@ def study(out: Path, *flags: str, timeout: float = 1800) -> subprocess.Completed
     return subprocess.run(command(out, *flags), capture_output=True, text=True, timeout=timeout, env=ENV)
 
 
-def ray_processes() -> list[str]:
-    """Ray's own daemons still running on this machine, waiting a little for a shutdown to finish."""
-    deadline = time.monotonic() + 15
-    while True:
-        ps = subprocess.run(["ps", "-eo", "pid,args"], capture_output=True, text=True).stdout.splitlines()
-        found = [line for line in ps if "raylet" in line or "gcs_server" in line]
-        if not found or time.monotonic() > deadline:
-            return found
-        time.sleep(0.5)
-
-
 def figures(out: Path) -> dict:
     """What a study computed: its methods and ablations (not wall times, paths or how it ran)."""
     summary = json.loads((out / "study.json").read_text())
@@ -48,7 +38,7 @@ def figures(out: Path) -> dict:
 
 
 def test_a_failing_stage_under_ray_is_reported_and_the_others_finish(tmp_path):
-    out = tmp_path / "study"
+    out, before = tmp_path / "study", ray_daemons()
     (out / "runs").mkdir(parents=True)
     (out / "runs" / "warm_start_seed_1").write_text("a file where the stage's folder goes")
     done = study(out, *RAY, *SMALL, "--only=warm_start_seed_0,warm_start_seed_1", timeout=600)
@@ -61,7 +51,7 @@ def test_a_failing_stage_under_ray_is_reported_and_the_others_finish(tmp_path):
     assert not (out / "stages" / "warm_start_seed_1.json").exists()
     assert "Error" in (out / "logs" / "warm_start_seed_1.log").read_text()
     assert json.loads((out / "study.json").read_text())["stages"]["finished"] == 1
-    assert not ray_processes()
+    assert not left_running(before)
 
 
 def test_without_ray_the_launcher_flag_is_one_line(tmp_path):
@@ -85,7 +75,7 @@ def test_a_bad_launcher_is_one_line(tmp_path):
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 def test_the_tiny_study_on_ray_stops_resumes_and_matches_the_local_launcher(tmp_path):
-    ray_out, local_out = tmp_path / "ray", tmp_path / "local"
+    ray_out, local_out, before = tmp_path / "ray", tmp_path / "local", ray_daemons()
     log = open(tmp_path / "stopped.log", "w")  # noqa: SIM115 (closed below)
     proc = subprocess.Popen(command(ray_out, *RAY), stdout=log, stderr=subprocess.STDOUT, env=ENV)
     try:
@@ -97,13 +87,13 @@ def test_the_tiny_study_on_ray_stops_resumes_and_matches_the_local_launcher(tmp_
     finally:
         log.close()
     assert "run the same command again to resume" in (tmp_path / "stopped.log").read_text()
-    assert not ray_processes()
+    assert not left_running(before)
     finished = {p.name: p.read_text() for p in ray_out.glob("stages/*.json")}
     assert 0 < len(finished) < 19
     resumed = study(ray_out, *RAY)
     assert resumed.returncode == 0, resumed.stdout[-3000:] + resumed.stderr[-3000:]
     assert all((ray_out / "stages" / name).read_text() == text for name, text in finished.items())
-    assert not ray_processes()
+    assert not left_running(before)
     local = study(local_out)
     assert local.returncode == 0, local.stdout[-3000:] + local.stderr[-3000:]
     assert figures(ray_out) == figures(local_out)

@@ -3,8 +3,9 @@
     lerobot-sirius eval --policy.path=DIR --env.task=NutAssemblySquare \\
         --eval.n_episodes=50 --eval.n_workers=2 [--eval.seed=0] [--json]
     lerobot-sirius eval --policy.type=expert --env.task=Lift
+    lerobot-sirius eval ... --eval.backend=ray --eval.n_workers=8 [--ray.address=auto]
 
-Episode ``i`` uses seed ``eval.seed + i``, whatever the number of workers; see
+Episode ``i`` uses seed ``eval.seed + i``, whatever the number of workers or where they run; see
 :mod:`lerobot_sirius.evaluation`.
 """
 
@@ -23,7 +24,7 @@ def format_table(result: dict) -> str:
     low, high = result["success_ci95"]
     lines = [
         f"task {result['task']}  policy {result['policy']}  episodes {result['n_episodes']}  "
-        f"workers {result['n_workers']}",
+        f"workers {result['n_workers']} ({result['backend']})",
         f"success rate {result['success_rate']:.1%}  (95 % CI {low:.1%} - {high:.1%})",
         f"mean episode length {result['mean_episode_length']:.1f}  "
         f"({result['episodes_per_minute']:.1f} episodes/min, {result['wall_s']:.1f} s)",
