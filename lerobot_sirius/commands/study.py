@@ -100,7 +100,8 @@ def main(argv: list[str]) -> int:
             check_stage(cfg, stage)
             status = "" if stage in todo else " [done]" if stage.name in done else " [archived]"
             status += " [data restored]" if stage.name in restore else ""
-            print(f"  {stage.describe()}{status}")
+            hours = stage_minutes(cfg, stage) / 60
+            print(f"  {stage.describe()} (about {hours:.1f} h at --base.pace){status}")
         return 0
     failures = None
     if not cfg.report_only:
