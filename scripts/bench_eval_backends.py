@@ -3,8 +3,8 @@
 Runs ``lerobot-sirius eval``'s own ``run_eval`` twice with the same settings, once on the local pool
 (``--eval.n_workers``) and once on as many Ray actors of a Ray instance started for it
 (``--eval.backend=ray``), alternating ``--repeats`` times; each wall time includes starting the
-workers (and, for Ray, the instance). Prints episodes per minute and whether the per-episode outcomes
-(seed, success, length) are identical.
+workers (and, for Ray, the instance); every worker runs one OpenMP thread. Prints episodes per
+minute and whether the per-episode outcomes (seed, success, length) are identical.
 
     python scripts/bench_eval_backends.py --task NutAssemblySquare --episodes 20 --workers 2 \\
         --json outputs/bench_eval_backends.json
@@ -19,6 +19,8 @@ from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
+# One thread per worker on both sides (Ray gives its one-CPU actors one OpenMP thread by itself).
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.evaluation import (
