@@ -2,16 +2,18 @@
 
 The interruptions are timed by the stages' own progress (files they write), not by sleeps, so each
 signal lands in the stage it is meant for. Two sequences run side by side (this machine has two
-cores): one stops the run with SIGTERM in each stage, the other kills it with SIGKILL.
+cores), each in its own process so that neither watcher waits on the other's interpreter: one stops
+the run with SIGTERM in each stage, the other kills it with SIGKILL.
 """
 
 import json
+import multiprocessing
 import os
 import signal
 import subprocess
 import sys
-import threading
 import time
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -79,6 +81,10 @@ MOMENTS: dict[str, Moment] = {
 }
 
 
+# The stages SIGKILL interrupts: those that write files while they run (round datasets, checkpoints).
+KILL_MOMENTS = ("warm start", "training", "deployment")
+
+
 def group_gone(pgid: int) -> bool:
     try:
         os.killpg(pgid, 0)
@@ -97,13 +103,17 @@ def interrupt_at(out: Path, moment: str, sig: signal.Signals) -> dict:
     checks = {"banner": lambda: started(out), "progress": lambda: (out / MOMENTS[moment].progress).exists(),
               "marker": lambda: (out / "stages" / MOMENTS[moment].finished).exists()}  # fmt: skip
     ready = lambda: started(out) and MOMENTS[moment].reached(out)  # noqa: E731
+    polled, longest_gap = begin, 0.0
     while not ready() and proc.poll() is None and time.monotonic() < deadline:
+        longest_gap = max(longest_gap, time.monotonic() - polled)
+        polled = time.monotonic()
         for name, check in checks.items():
             if name not in seen and check():
                 seen[name] = round(time.monotonic() - begin, 2)
         time.sleep(0.05)
     reached = ready() and proc.poll() is None
-    watched = {"seen_s": seen, "watched_s": round(time.monotonic() - begin, 2), "exited": proc.poll()}
+    watched = {"seen_s": seen, "watched_s": round(time.monotonic() - begin, 2), "exited": proc.poll(),
+               "longest_poll_gap_s": round(longest_gap, 2)}  # fmt: skip
     sent = time.monotonic()
     if reached and sig is signal.SIGKILL:
         os.killpg(proc.pid, sig)
@@ -144,31 +154,23 @@ def check_configured_counts(out: Path) -> None:
     assert [row["round"] for row in results["rounds"]] == [0, 1]
 
 
-def sigterm_sequence(out: Path, log: dict) -> None:
-    for moment in MOMENTS:
-        log[moment] = interrupt_at(out, moment, signal.SIGTERM)
-    log["rerun"] = finish(out)
+def sigterm_sequence(out: Path) -> dict:
+    log = {moment: interrupt_at(out, moment, signal.SIGTERM) for moment in MOMENTS}
+    return {**log, "rerun": finish(out)}
 
 
-def sigkill_sequence(out: Path, log: dict) -> None:
-    for moment in ("warm start", "training", "deployment"):
-        log[moment] = interrupt_at(out, moment, signal.SIGKILL)
-    log["rerun"] = finish(out)
+def sigkill_sequence(out: Path) -> dict:
+    log = {moment: interrupt_at(out, moment, signal.SIGKILL) for moment in KILL_MOMENTS}
+    return {**log, "rerun": finish(out)}
 
 
 @pytest.fixture(scope="module")
 def interrupted_runs(tmp_path_factory) -> dict:
     base = tmp_path_factory.mktemp("stopping")
-    logs: dict = {"term": {}, "kill": {}}
-    threads = [
-        threading.Thread(target=sigterm_sequence, args=(base / "term", logs["term"])),
-        threading.Thread(target=sigkill_sequence, args=(base / "kill", logs["kill"])),
-    ]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    return {"base": base, **logs}
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork")) as pool:
+        term = pool.submit(sigterm_sequence, base / "term")
+        kill = pool.submit(sigkill_sequence, base / "kill")
+        return {"base": base, "term": term.result(), "kill": kill.result()}
 
 
 @pytest.mark.parametrize("moment", list(MOMENTS))
@@ -176,7 +178,7 @@ def test_sigterm_stops_every_stage_quickly_with_one_line(interrupted_runs, momen
     run = interrupted_runs["term"][moment]
     assert run["reached"], f"the run never reached {moment}: {run['watched']} {run['stderr'][-2000:]}"
     assert run["code"] == 143, run["stderr"][-2000:]
-    assert run["stopped_s"] < STOP_S and run["tree_gone"]
+    assert run["stopped_s"] < STOP_S and run["tree_gone"], (run["stopped_s"], run["watched"])
     hint = [line for line in run["stderr"].splitlines() if "stopped by SIGTERM" in line]
     assert len(hint) == 1 and "run the same command again to resume" in hint[0], run["stderr"][-2000:]
     assert "Traceback" not in run["stderr"]
