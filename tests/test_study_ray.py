@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 from ray_daemons import left_running, ray_daemons
 
+from lerobot_sirius.cli import main
+
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "study_tiny.yaml"
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
@@ -54,22 +56,21 @@ def test_a_failing_stage_under_ray_is_reported_and_the_others_finish(tmp_path):
     assert not left_running(before)
 
 
-def test_without_ray_the_launcher_flag_is_one_line(tmp_path):
-    hide_ray = "import sys; sys.modules['ray'] = None; from lerobot_sirius.cli import main; "
-    argv = ["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--launcher=ray", "--only=reaction"]
-    done = subprocess.run(
-        [sys.executable, "-c", hide_ray + f"sys.exit(main({argv!r}))"],
-        capture_output=True, text=True, timeout=300, env=ENV,
-    )  # fmt: skip
-    assert done.returncode == 1
-    assert done.stderr.strip() == (
+def test_without_ray_the_launcher_flag_is_one_line(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "ray", None)  # what an install without the extra sees
+    code = main(["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--launcher=ray"])
+    assert code == 1
+    assert capsys.readouterr().err.strip() == (
         "lerobot-sirius study: error: --launcher=ray needs Ray: pip install 'lerobot-sirius[ray]'"
     )
 
 
-def test_a_bad_launcher_is_one_line(tmp_path):
-    done = study(tmp_path, "--launcher=slurm", "--dry_run", timeout=300)
-    assert done.returncode == 1 and "--launcher='slurm' is not one of ['local', 'ray']" in done.stderr
+def test_a_bad_launcher_is_one_line(tmp_path, capsys):
+    argv = ["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--launcher=slurm", "--dry_run"]
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 1 and "--launcher='slurm' is not one of ['local', 'ray']" in err
+    assert len(err.strip().splitlines()) == 1
 
 
 @pytest.mark.slow
