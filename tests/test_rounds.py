@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import pyarrow.parquet as pq
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from PIL import Image
@@ -113,11 +114,16 @@ def test_rounds_run_lerobots_act_end_to_end(tmp_path):
 
 
 def plain_lerobot_copy(sirius_root: Path, out: Path) -> Path:
-    """The dataset as ``lerobot-record`` would have written it: no ``class`` or ``round`` column."""
+    """The dataset as ``lerobot-record`` would have written it: no ``class`` or ``round`` column, and
+    no stats of them in the episodes metadata (LeRobot 0.4.4's ``modify_features`` keeps those)."""
     from lerobot.datasets.dataset_tools import modify_features
 
     dataset = LeRobotDataset("local/source", root=sirius_root)
     modify_features(dataset, remove_features=["class", "round"], output_dir=out, repo_id="local/plain")
+    for path in (out / "meta" / "episodes").glob("*/*.parquet"):
+        table = pq.read_table(path)
+        stale = [name for name in table.column_names if name.startswith(("stats/class/", "stats/round/"))]
+        pq.write_table(table.drop(stale), path)
     return out
 
 

@@ -6,8 +6,9 @@ the person drove the robot throughout, so every frame is DEMO. A dataset of LeRo
 the person's frames (INTV) from the policy's (ROBOT), PREINTV is derived from those as at recording
 time, and the round number is the caller's. Importing adds the ``class`` and ``round`` columns with
 LeRobot's own ``dataset_tools.add_features``, which copies the data, videos and metadata and keeps
-every recorded feature as it is; nothing is re-encoded. The result trains, evaluates and enters the
-memory like a dataset that ``lerobot-sirius record`` wrote.
+every recorded feature as it is; nothing is re-encoded. The labels' per-episode stats are then
+written into the episodes metadata (:func:`write_label_stats`). The result trains, evaluates and
+enters the memory like a dataset that ``lerobot-sirius record`` wrote.
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from lerobot.datasets.compute_stats import compute_episode_stats
 from lerobot.datasets.dataset_tools import add_features
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -55,7 +59,47 @@ def write_labelled(
         name: (columns[name].astype(np.int64).reshape(-1, 1), info) for name, info in LABEL_FEATURES.items()
     }
     add_features(source, labels, output_dir=output, repo_id=output_repo_id or local_repo_id(output))
+    write_label_stats(output, columns)
     return output
+
+
+# A numeric column every dataset has: its stats columns give each stat's stored type in this file.
+TYPED_LIKE = "index"
+
+
+def write_label_stats(root: Path, columns: dict[str, np.ndarray]) -> None:
+    """Each episode's stats of the label ``columns`` (one value per frame) in the episodes metadata.
+
+    ``add_features`` leaves them out: LeRobot 0.7 copies the episodes metadata without stats for the
+    features it adds (0.4.4 kept whatever stale columns the source had), and 0.7's
+    ``delete_episodes``, which evicts from the memory, then refuses the imported episodes. The stats
+    come from LeRobot's ``compute_episode_stats`` and are stored with the types the file already uses
+    for its stats columns, which differ between the two versions (docs/architecture.md, "Two LeRobot
+    versions").
+    """
+    frames = read_columns(root, ["episode_index"])["episode_index"]
+    features = {name: LABEL_FEATURES[name] for name in columns}
+    for path in sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet")):
+        table = pq.read_table(path)
+        rows = []
+        for episode in table.column("episode_index").to_pylist():
+            values = {name: column[frames == episode].reshape(-1, 1) for name, column in columns.items()}
+            rows.append(compute_episode_stats(values, features))
+        for name in columns:
+            for stat in rows[0][name]:
+                table = set_stats_column(table, f"stats/{name}/{stat}", [row[name][stat] for row in rows])
+        pq.write_table(table, path)
+
+
+def set_stats_column(table: pa.Table, key: str, values: list[np.ndarray]) -> pa.Table:
+    """``table`` with column ``key`` (one stat, one row per episode) set or added, typed like the
+    same stat of :data:`TYPED_LIKE`."""
+    stat = key.rsplit("/", 1)[1]
+    like = table.schema.field(f"stats/{TYPED_LIKE}/{stat}").type
+    column = pa.array([np.asarray(value).reshape(-1).tolist() for value in values], type=like)
+    if key in table.column_names:
+        return table.set_column(table.column_names.index(key), key, column)
+    return table.append_column(key, column)
 
 
 def check_not_labelled(root: Path) -> None:
