@@ -27,9 +27,10 @@ COMMANDS: dict[str, str] = {
     "push": "push a round/memory dataset or a trained policy to a hub",
     "pull": "pull a dataset or a policy from a hub into a local root",
     "import": "turn a dataset recorded with lerobot-record into round-0 demonstrations",
+    "risk-train": "fit the help-request predictor (intervention within H frames) on round datasets",
 }
-# Commands whose module name differs from the command (``import`` is a Python keyword).
-MODULES: dict[str, str] = {"import": "import_demos"}
+# Commands whose module name differs from the command (``import`` is a Python keyword, ``-`` no identifier).
+MODULES: dict[str, str] = {"import": "import_demos", "risk-train": "risk_train"}
 
 # Commands that print their own progress (banner, bars, a line per stage, a table): their console shows
 # warnings and errors, not the INFO logs of the steps they run (docs/architecture.md, "Console").

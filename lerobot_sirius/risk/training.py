@@ -1,0 +1,188 @@
+"""Fit risk predictors on round datasets and score them on held-out episodes.
+
+One model is fitted per horizon of ``--risk.eval_horizons`` (and ``--risk.horizon``, the one saved for
+deployment), on the same seeded split by episode: frames of one episode are strongly correlated, so a
+split by frame would score a model on near-copies of its training frames. Positives are rare (a few
+percent of robot frames), so the loss weighs them by the negative-to-positive ratio of the training
+frames. The threshold for ``--risk.target_recall`` is chosen on the held-out frames and stored in the
+saved model's config; the report says so (docs/risk.md).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.risk.frames import RiskFrames, load_frames
+from lerobot_sirius.risk.metrics import auroc, precision_recall, threshold_for_recall
+from lerobot_sirius.risk.model import RiskModel, RiskModelConfig
+from lerobot_sirius.risk.targets import risk_targets
+
+PRETRAINED_DIR = "pretrained_model"
+REPORT_FILE = "risk_report.json"
+
+
+@dataclass
+class RiskDatasetConfig:
+    """``--dataset.roots``: the round datasets to learn from."""
+
+    roots: list[Path] = field(default_factory=list)
+
+
+@dataclass
+class RiskConfig:
+    """``--risk.*``: targets, split, model and optimisation of the risk predictor."""
+
+    # Horizon (frames) of the saved model: it predicts an intervention start within this many frames.
+    horizon: int = 20
+    # Horizons reported on held-out episodes (one model is fitted per horizon).
+    eval_horizons: list[int] = field(default_factory=lambda: [10, 20, 40])
+    # The deployment threshold is the highest one whose held-out recall reaches this.
+    target_recall: float = 0.8
+    # Observation features to predict from (default: every low-dim observation feature).
+    inputs: list[str] | None = None
+    # Count DEMO frames as negatives (by default they are left out).
+    demos_negative: bool = False
+    # Share of episodes held out for the report.
+    held_out_fraction: float = 0.25
+    hidden_dims: list[int] = field(default_factory=lambda: [256, 256])
+    steps: int = 2000
+    batch_size: int = 256
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.target_recall <= 1:
+            raise SiriusDataError(f"--risk.target_recall={self.target_recall} must be in (0, 1]")
+        if not 0 < self.held_out_fraction < 1:
+            raise SiriusDataError(f"--risk.held_out_fraction={self.held_out_fraction} must be in (0, 1)")
+        if min([self.horizon, *self.eval_horizons]) < 1:
+            raise SiriusDataError("--risk.horizon and --risk.eval_horizons must be at least 1 frame")
+
+
+@dataclass
+class RiskTrainConfig:
+    """``lerobot-sirius risk-train``: fit, report, and save the predictor under ``output_dir``."""
+
+    dataset: RiskDatasetConfig = field(default_factory=RiskDatasetConfig)
+    risk: RiskConfig = field(default_factory=RiskConfig)
+    output_dir: Path | None = None
+    # Print the report as one JSON object instead of a table.
+    json: bool = False
+
+
+def split_episodes(episodes: np.ndarray, fraction: float, seed: int) -> np.ndarray:
+    """The held-out episodes: a seeded ``fraction`` of ``episodes`` (at least one, never all)."""
+    if episodes.size < 2:
+        raise SiriusDataError(
+            f"--dataset.roots: {episodes.size} deployment episode(s) with robot frames; "
+            "a held-out split needs 2"
+        )
+    count = min(max(round(fraction * episodes.size), 1), episodes.size - 1)
+    return np.sort(np.random.default_rng(seed).permutation(episodes)[:count])
+
+
+def fit(inputs: np.ndarray, positive: np.ndarray, config: RiskModelConfig, cfg: RiskConfig) -> RiskModel:
+    """Train one model with class-balanced logistic loss on minibatches drawn with a seeded generator."""
+    torch.manual_seed(cfg.seed)
+    model = RiskModel(config)
+    model.set_normalization(inputs)
+    x = torch.as_tensor(inputs, dtype=torch.float32)
+    y = torch.as_tensor(positive, dtype=torch.float32)
+    n_pos = float(positive.sum())
+    loss_fn = nn.BCEWithLogitsLoss(pos_weight=torch.tensor((positive.size - n_pos) / n_pos))
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    generator = torch.Generator().manual_seed(cfg.seed)
+    model.train()
+    for _ in range(cfg.steps):
+        batch = torch.randint(0, x.shape[0], (cfg.batch_size,), generator=generator)
+        loss = loss_fn(model(x[batch]), y[batch])
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    model.eval()
+    return model
+
+
+def counts(positive: np.ndarray, episodes: np.ndarray) -> dict:
+    return {
+        "positive": int(positive.sum()),
+        "negative": int((~positive).sum()),
+        "episodes": int(np.unique(episodes).size),
+    }
+
+
+def fit_horizon(
+    frames: RiskFrames, horizon: int, held_out: np.ndarray, cfg: RiskConfig
+) -> tuple[RiskModel, dict]:
+    """Fit at ``horizon`` on the training episodes; score on ``held_out``; the model and its report row."""
+    used, positive = risk_targets(frames.labels, horizon, cfg.demos_negative)
+    episode = frames.labels.episode_index
+    test = used & np.isin(episode, held_out)
+    train = used & ~test
+    for name, mask in (("training", train), ("held-out", test)):
+        if not positive[mask].any():
+            raise SiriusDataError(
+                f"--dataset.roots: no intervention starts within {horizon} frames in the {name} episodes; "
+                "the predictor learns from interventions (record a deployment with an operator)"
+            )
+    config = RiskModelConfig(frames.features, frames.dims, horizon, list(cfg.hidden_dims))
+    model = fit(frames.inputs[train], positive[train], config, cfg)
+    scores = model.predict(frames.inputs[test])
+    truth = positive[test]
+    threshold = threshold_for_recall(scores, truth, cfg.target_recall)
+    precision, recall = precision_recall(scores, truth, threshold)
+    model.config.threshold = threshold
+    row = {
+        "horizon": horizon,
+        "auroc": auroc(scores, truth),
+        "threshold": threshold,
+        "target_recall": cfg.target_recall,
+        "precision": precision,
+        "recall": recall,
+        "alarm_rate": float((scores >= threshold).mean()),
+        "train": counts(positive[train], episode[train]),
+        "held_out": counts(truth, episode[test]),
+    }
+    return model, row
+
+
+def train_risk(cfg: RiskTrainConfig) -> dict:
+    """Fit and report every horizon, save the ``--risk.horizon`` model; returns the report."""
+    frames = load_frames(cfg.dataset.roots, cfg.risk.inputs)
+    if not (frames.labels.data_class == DataClass.INTV).any():
+        raise SiriusDataError(
+            f"--dataset.roots={[str(r) for r in cfg.dataset.roots]}: no INTV frames; the predictor learns "
+            "from interventions (record a deployment with an operator)"
+        )
+    used_any, _ = risk_targets(frames.labels, max(cfg.risk.eval_horizons), cfg.risk.demos_negative)
+    held_out = split_episodes(
+        np.unique(frames.labels.episode_index[used_any]), cfg.risk.held_out_fraction, cfg.risk.seed
+    )
+    rows, saved = [], None
+    for horizon in sorted({*cfg.risk.eval_horizons, cfg.risk.horizon}):
+        model, row = fit_horizon(frames, horizon, held_out, cfg.risk)
+        if horizon in cfg.risk.eval_horizons:
+            rows.append(row)
+        if horizon == cfg.risk.horizon and cfg.output_dir is not None:
+            saved = model.save_pretrained(Path(cfg.output_dir) / PRETRAINED_DIR)
+    report = {
+        "datasets": [str(r) for r in cfg.dataset.roots],
+        "inputs": frames.features,
+        "held_out_episodes": int(held_out.size),
+        "split_seed": cfg.risk.seed,
+        "horizons": rows,
+        "saved": None if saved is None else str(saved),
+        "saved_horizon": cfg.risk.horizon,
+    }
+    if cfg.output_dir is not None:
+        (Path(cfg.output_dir) / REPORT_FILE).write_text(json.dumps(report, indent=2))
+    return report

@@ -1,0 +1,119 @@
+"""The help-request predictor: targets at a horizon, its metrics, and `lerobot-sirius risk-train`."""
+
+import json
+import subprocess
+from itertools import product
+
+import numpy as np
+import pytest
+
+from lerobot_sirius.cli import main
+from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.hub import check_policy_folder
+from lerobot_sirius.risk.metrics import auroc, precision_recall, threshold_for_recall
+from lerobot_sirius.risk.model import RiskModel
+from lerobot_sirius.risk.targets import risk_targets
+from lerobot_sirius.testing.datasets import Episode, frame_labels, low_dim_features, write_dataset
+
+D, R, I = DataClass.DEMO, DataClass.ROBOT, DataClass.INTV
+STATE_DIM = 3
+# Frames before the intervention in the synthetic deployments, and its length.
+LEAD, INTV_FRAMES, TAIL = 50, 6, 10
+
+
+def run_inline(capsys, *args: str) -> subprocess.CompletedProcess:
+    code = main(list(args))
+    captured = capsys.readouterr()
+    return subprocess.CompletedProcess(list(args), code, captured.out, captured.err)
+
+
+def test_targets_at_a_horizon():
+    # robot x5, intv x2, robot x3, intv x1; horizon 2.
+    labels = frame_labels([[R, R, R, R, R, I, I, R, R, R, I], [D, D, R]])
+    used, positive = risk_targets(labels, horizon=2)
+    assert used.tolist() == [1, 1, 1, 1, 1, 1, 0, 1, 1, 1, 1, 0, 0, 1]
+    assert positive.tolist() == [0, 0, 0, 1, 1, 1, 0, 0, 1, 1, 1, 0, 0, 0]
+    used, positive = risk_targets(labels, horizon=2, demos_negative=True)
+    assert used[11:].tolist() == [1, 1, 1] and not positive[11:].any()
+
+
+def test_auroc_matches_pairwise_count():
+    rng = np.random.default_rng(0)
+    scores = rng.integers(0, 5, 60).astype(float)  # many ties
+    positive = rng.random(60) < 0.3
+    pairs = [(p > n) + 0.5 * (p == n) for p, n in product(scores[positive], scores[~positive])]
+    assert auroc(scores, positive) == pytest.approx(np.mean(pairs))
+    threshold = threshold_for_recall(scores, positive, 0.75)
+    _, recall = precision_recall(scores, positive, threshold)
+    assert recall >= 0.75
+    _, below = precision_recall(scores, positive, np.nextafter(threshold, np.inf))
+    assert below < 0.75
+
+
+def deployment(seed: int, intervened: bool = True) -> Episode:
+    """A deployment episode whose first state entry rises as its intervention nears (noise elsewhere)."""
+    rng = np.random.default_rng(seed)
+    start = LEAD + seed % 20
+    n = start + INTV_FRAMES + TAIL
+    states = rng.normal(0, 1, (n, STATE_DIM)).astype(np.float32)
+    if not intervened:
+        return Episode([R] * n, round=1, success=True, states=states)
+    frames = np.arange(n)
+    signal = np.where(frames <= start, 3 * np.exp(-(start - frames) / 15), -1)
+    states[:, 0] = signal + rng.normal(0, 0.2, n)
+    classes = [R] * start + [I] * INTV_FRAMES + [R] * TAIL
+    return Episode(classes, round=1, success=True, states=states)
+
+
+@pytest.fixture(scope="module")
+def learnable(tmp_path_factory):
+    root = tmp_path_factory.mktemp("risk") / "round_001"
+    features = low_dim_features(state_dim=STATE_DIM)
+    episodes = [Episode([D] * 20, round=0, success=True)] + [deployment(s) for s in range(16)]
+    return write_dataset(root, episodes, features=features)
+
+
+def test_risk_train_learns_a_signal_and_saves_a_pushable_folder(learnable, tmp_path, capsys):
+    out_dir = tmp_path / "risk"
+    out = run_inline(
+        capsys, "risk-train", f"--dataset.roots=[{learnable}]", f"--output_dir={out_dir}", "--risk.steps=300",
+        "--risk.target_recall=0.9", "--json",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert [r["horizon"] for r in report["horizons"]] == [10, 20, 40]
+    assert report["inputs"] == ["observation.state"]
+    # A quarter of the 16 deployment episodes (the demo has no frame used).
+    assert report["held_out_episodes"] == 4
+    by_h = {r["horizon"]: r for r in report["horizons"]}
+    assert by_h[20]["auroc"] > 0.9
+    assert by_h[20]["recall"] >= 0.9
+    # Positives at H per episode: the H frames before the start plus the start itself.
+    for h, row in by_h.items():
+        assert row["held_out"]["positive"] + row["train"]["positive"] == 16 * (h + 1)
+        assert row["held_out"]["episodes"] == 4 and row["train"]["episodes"] == 12
+    saved = out_dir / "pretrained_model"
+    check_policy_folder(saved)
+    model = RiskModel.from_pretrained(saved)
+    assert model.config.horizon == 20 and model.config.threshold == pytest.approx(by_h[20]["threshold"])
+    near = {"observation.state": np.array([3.0, 0.0, 0.0])}
+    far = {"observation.state": np.array([0.0, 0.0, 0.0])}
+    assert model.risk(near) > model.config.threshold > model.risk(far)
+    assert json.loads((out_dir / "risk_report.json").read_text())["horizons"] == report["horizons"]
+    table = run_inline(
+        capsys, "risk-train", f"--dataset.roots=[{learnable}]", "--risk.steps=20", "--risk.eval_horizons=[20]"
+    )
+    assert table.returncode == 0 and "AUROC" in table.stdout and "held-out pos" in table.stdout
+
+
+def test_risk_train_refuses_data_without_interventions(tmp_path, capsys):
+    root = write_dataset(tmp_path / "robot_only", [deployment(s, intervened=False) for s in range(3)],
+                         features=low_dim_features(state_dim=STATE_DIM))  # fmt: skip
+    out = run_inline(capsys, "risk-train", f"--dataset.roots=[{root}]", f"--output_dir={tmp_path / 'o'}")
+    assert out.returncode == 1
+    assert "no INTV frames" in out.stderr and str(root) in out.stderr and "Traceback" not in out.stderr
+    missing = run_inline(
+        capsys, "risk-train", f"--dataset.roots=[{root}]", "--risk.inputs=[observation.nope]"
+    )
+    assert missing.returncode == 1 and "--risk.inputs" in missing.stderr
+    assert run_inline(capsys, "risk-train", "--dataset.roots=[]").returncode == 1
