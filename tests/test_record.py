@@ -25,8 +25,9 @@ from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot.policies.factory import make_pre_post_processors
 
+from lerobot_sirius.cli import main
 from lerobot_sirius.data.labels import DataClass
-from lerobot_sirius.data.round_dataset import read_episodes, read_labels
+from lerobot_sirius.data.round_dataset import read_columns, read_episodes, read_labels
 from lerobot_sirius.data.video import decoding_backend
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.envs.robosuite_env import ENV_STATE_DIMS, STATE_NAMES
@@ -35,9 +36,10 @@ from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
 from lerobot_sirius.recording import RecordConfig, record
 from lerobot_sirius.recording.config import DisplayConfig, RecordDatasetConfig, StopConfig
-from lerobot_sirius.recording.live_view import CLASS_ENTITY, INTV_COUNT_ENTITY
+from lerobot_sirius.recording.live_view import CLASS_ENTITY, HELP_ENTITY, HELP_LOG_ENTITY, INTV_COUNT_ENTITY
 from lerobot_sirius.recording.writer import RoundWriter, repair
 from lerobot_sirius.references import PolicyRef
+from lerobot_sirius.risk.model import RiskModel, RiskModelConfig
 from lerobot_sirius.robots import RobosuiteRobotConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 from lerobot_sirius.testing.datasets import low_dim_features
@@ -177,8 +179,9 @@ def test_deployment_labels_robot_intv_and_preintv(tmp_path, weak_policy):
     assert logged.size == classes.size
 
 
-def test_the_recurrent_state_steps_once_a_frame_through_takeovers_and_hand_backs(tmp_path, weak_policy,
-                                                                                 monkeypatch):
+def test_the_recurrent_state_steps_once_a_frame_through_takeovers_and_hand_backs(
+    tmp_path, weak_policy, monkeypatch
+):
     """bc_rnn's LSTM follows the episode one step per frame, the operator's and the hand-back's
     included, so its reset every seq_length steps stays on the frames training saw."""
     steps = []  # the policy's step counter after each time it is asked
@@ -449,3 +452,78 @@ def test_real_robot_branch_times_episodes_waits_for_resets_and_labels_takeovers(
     R, P, I = DataClass.ROBOT, DataClass.PREINTV, DataClass.INTV
     assert classes.tolist() == [R, P, P, I, I, I, R, R, R, R]
     np.testing.assert_allclose(episode_columns(tmp_path / "round1", [0])[0][3:6], [takeover.action] * 3)
+
+
+def constant_risk(path: Path, risk_logit: float) -> Path:
+    """A risk predictor that gives every frame the same risk (sigmoid of ``risk_logit``), threshold 0.5."""
+    config = RiskModelConfig(
+        ["observation.state"], [len(STATE_NAMES)], horizon=20, hidden_dims=[], threshold=0.5
+    )
+    model = RiskModel(config)
+    with torch.no_grad():
+        model.net[-1].weight.zero_()
+        model.net[-1].bias.fill_(risk_logit)
+    return model.save_pretrained(path)
+
+
+def help_gated(capsys, root: Path, policy: Path, risk: Path, attention: str, *extra: str) -> dict:
+    """``lerobot-sirius record`` with help requests, one kept episode of Lift; its summary."""
+    code = main([
+        "record", "--env.type=robosuite", "--env.task=Lift", "--env.episode_length=160",
+        "--teleop.type=simulated", "--teleop.reaction_frames=3", "--teleop.no_progress_frames=8",
+        f"--teleop.attention={attention}", f"--policy.path={policy}", f"--risk.path={risk}",
+        f"--dataset.root={root}", "--dataset.num_episodes=1", "--dataset.keep_failed=true", "--seed=3",
+        *extra,
+    ])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    return {"summary": json.loads(captured.out[captured.out.index("{") :]), "err": captured.err}
+
+
+def test_help_requests_gate_the_operators_attention(tmp_path, weak_policy, capsys):
+    """A predictor that always fires leaves the on_request operator exactly where the always-watching
+    one is; one that never fires leaves the robot alone, and its failure is a missed one."""
+    fires, silent = constant_risk(tmp_path / "fires", 10.0), constant_risk(tmp_path / "silent", -10.0)
+    rrd = tmp_path / "help.rrd"
+    always = help_gated(capsys, tmp_path / "always", weak_policy, silent, "always")
+    called = help_gated(
+        capsys, tmp_path / "called", weak_policy, fires, "on_request", f"--display.save={rrd}"
+    )
+    alone = help_gated(capsys, tmp_path / "alone", weak_policy, silent, "on_request")
+    watched = classes_of(tmp_path / "always")[0]
+    assert (watched == DataClass.INTV).any()
+    np.testing.assert_array_equal(classes_of(tmp_path / "called")[0], watched)
+    assert not (classes_of(tmp_path / "alone")[0] == DataClass.INTV).any()
+    flags = {
+        name: np.asarray(read_columns(tmp_path / name, ["help_request"])["help_request"]).reshape(-1)
+        for name in ("always", "called", "alone")
+    }
+    assert flags["called"].all() and not flags["always"].any() and not flags["alone"].any()
+    attempts = {name: run["summary"]["attempts"] for name, run in (("always", always), ("called", called),
+                                                                    ("alone", alone))}  # fmt: skip
+    assert attempts["always"]["attended_frames"] == attempts["always"]["attempted_frames"] == watched.size
+    assert attempts["called"]["attended_frames"] == watched.size and attempts["called"]["help_requests"] == 1
+    assert attempts["alone"]["attended_frames"] == 0 and attempts["alone"]["help_requests"] == 0
+    assert alone["summary"]["successes"] == 0 and attempts["alone"]["missed_failures"] == 1
+    assert "\ahelp requested: episode 0 frame 0" in called["err"] and "help requested" not in alone["err"]
+    frames, _ = rrd_file.indexed(rrd, f"/{HELP_ENTITY}", "Scalars:scalars", "frame")
+    assert frames.size == watched.size
+    assert f"/{HELP_LOG_ENTITY}" in rrd_file.entity_paths(rrd)
+
+
+def test_help_flags_are_refused_where_they_cannot_work(tmp_path, weak_policy, capsys):
+    silent = constant_risk(tmp_path / "silent", -10.0)
+    base = ["record", "--env.type=robosuite", "--env.task=Lift", "--teleop.type=simulated",
+            f"--dataset.root={tmp_path / 'x'}"]  # fmt: skip
+    cases = {
+        "--risk.path needs a deployment": [f"--risk.path={silent}"],
+        "--teleop.attention=on_request needs --risk.path": [f"--policy.path={weak_policy}",
+                                                            "--teleop.attention=on_request"],
+        "is not 'sirius_risk'": [f"--policy.path={weak_policy}", f"--risk.path={weak_policy}"],
+        "--teleop.attention='sometimes' is not one of": [
+            f"--policy.path={weak_policy}", f"--risk.path={silent}", "--teleop.attention=sometimes"],
+    }  # fmt: skip
+    for message, flags in cases.items():
+        assert main([*base, *flags]) == 1
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()

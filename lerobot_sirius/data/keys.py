@@ -16,6 +16,8 @@ SUCCESS_FEATURE = "next.success"
 HANDOVER_FEATURE = "handover"
 # LeRobot 0.7's ``lerobot-rollout --strategy.type=dagger``: True on the frames a person drove.
 INTERVENTION_FEATURE = "intervention"
+# True on the frames at which the robot asked its operator for help (``risk/help.py``).
+HELP_REQUEST_FEATURE = "help_request"
 LOSS_WEIGHT_KEY = "loss_weight"
 # Batch key of each transition's reward from the labels, for offline-RL policies (``data/rewards.py``).
 REWARD_KEY = "sirius_reward"

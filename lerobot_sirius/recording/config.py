@@ -11,6 +11,7 @@ from lerobot.robots.config import RobotConfig
 from lerobot_sirius.data.round_dataset import DEFAULT_PREINTV_FRAMES
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import PolicyRef, resolve_root
+from lerobot_sirius.risk.help import HelpConfig
 from lerobot_sirius.teleop.config import GatedTeleopConfig
 from lerobot_sirius.teleop.kinematics import KinematicsConfig
 
@@ -78,6 +79,8 @@ class RecordConfig:
     display: DisplayConfig = field(default_factory=DisplayConfig)
     # An end-effector device (SpaceMouse, keyboard, gamepad) on a joint-space arm (docs/hardware.md).
     kinematics: KinematicsConfig = field(default_factory=KinematicsConfig)
+    # Help requests from a risk predictor (``lerobot-sirius risk-train``; docs/risk.md).
+    risk: HelpConfig = field(default_factory=HelpConfig)
     # Spawn a rerun viewer showing cameras, state, action, class and interventions live.
     display_data: bool = False
     # Append to the existing dataset at --dataset.root (without it, an existing dataset is refused).
@@ -108,6 +111,10 @@ class RecordConfig:
             raise SiriusDataError("--dataset.round must be >= 1 for a deployment (--policy.path given)")
         if self.dataset.num_episodes < 1:
             raise SiriusDataError(f"--dataset.num_episodes={self.dataset.num_episodes} must be at least 1")
+        if self.risk.enabled and self.policy.path is None:
+            raise SiriusDataError("--risk.path needs a deployment (--policy.path): a policy asks for help")
+        if getattr(self.teleop, "attention", None) == "on_request" and not self.risk.enabled:
+            raise SiriusDataError("--teleop.attention=on_request needs --risk.path=DIR (who would call it?)")
         if self.judge_only and self.policy.path is None:
             raise SiriusDataError("--judge_only=true needs a policy to judge (--policy.path)")
 

@@ -5,7 +5,8 @@ per element, under its dataset name; LeRobot's ``log_rerun_data`` logs every ele
 which costs about three times as much per low-dim step (measured 1.0-1.3 ms against 0.2-0.5 ms, logging
 alone). Cameras are logged as images. On
 top come the Sirius labels: the class code as a point coloured like the intervention timelines of
-``lerobot-sirius viz``, an intervention flag and the episode's running count of INTV frames. With
+``lerobot-sirius viz``, an intervention flag and the episode's running count of INTV frames; with a
+risk predictor, its risk, the help-request flag and a text marker where each request starts. With
 ``--display_data=true`` a viewer is spawned (LeRobot's ``init_rerun``); with
 ``--display.save=PATH.rrd`` the stream is written to a file instead, for headless machines.
 """
@@ -26,6 +27,9 @@ SESSION_NAME = "lerobot_sirius_record"
 CLASS_ENTITY = "sirius/class"
 INTV_FLAG_ENTITY = "sirius/intervention"
 INTV_COUNT_ENTITY = "sirius/episode_intv_frames"
+RISK_ENTITY = "sirius/risk"
+HELP_ENTITY = "sirius/help_request"
+HELP_LOG_ENTITY = "sirius/help_requests"
 
 
 class LiveView:
@@ -61,6 +65,18 @@ class LiveView:
         rr.log(CLASS_ENTITY, rr.Scalars(float(data_class)), colour)
         rr.log(INTV_FLAG_ENTITY, rr.Scalars(float(data_class == DataClass.INTV)))
         rr.log(INTV_COUNT_ENTITY, rr.Scalars(float(intv)))
+
+    def log_help(self, risk: float, requested: bool, onset: bool) -> None:
+        """The predictor's risk and request flag of this step; a text marker on the timeline at the
+        first frame of each request (``onset``)."""
+        if not self.enabled:
+            return
+        rr.log(RISK_ENTITY, rr.Scalars(risk))
+        rr.log(HELP_ENTITY, rr.Scalars(float(requested)))
+        if onset:
+            rr.log(
+                HELP_LOG_ENTITY, rr.TextLog(f"help requested (risk {risk:.2f})", level=rr.TextLogLevel.WARN)
+            )
 
     def close(self) -> None:
         if self.enabled:

@@ -39,7 +39,7 @@ from lerobot_sirius.compat import (
     keyboard_listener,
 )
 from lerobot_sirius.console import is_quiet
-from lerobot_sirius.data.keys import HANDOVER_FEATURE, SUCCESS_FEATURE
+from lerobot_sirius.data.keys import HANDOVER_FEATURE, HELP_REQUEST_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
@@ -51,6 +51,7 @@ from lerobot_sirius.recording.interrupts import InterruptGuard
 from lerobot_sirius.recording.live_view import LiveView
 from lerobot_sirius.recording.rate import RateKeeper
 from lerobot_sirius.recording.writer import RoundWriter
+from lerobot_sirius.risk.help import HelpMonitor
 from lerobot_sirius.robots.episodic import EpisodicRobot
 from lerobot_sirius.robots.robosuite_robot import RobosuiteRobot
 from lerobot_sirius.teleop.config import make_gated_teleoperator
@@ -63,6 +64,7 @@ OUTCOME_FEATURES: dict[str, dict] = {
     SUCCESS_FEATURE: {"dtype": "bool", "shape": (1,), "names": None},
 }
 HANDOVER_FEATURES: dict[str, dict] = {HANDOVER_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
+HELP_FEATURES: dict[str, dict] = {HELP_REQUEST_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
 SIMULATED_TELEOP = "simulated"
 # Episode end reasons that keep the episode; "rerecord" and "interrupt" discard it.
 SAVED_REASONS = ("success", "failure", "horizon", "operator_end", "stop")
@@ -92,10 +94,11 @@ def records_handover(cfg: RecordConfig) -> bool:
 
 
 def robot_features(
-    robot: Robot, use_video: bool, handover: bool = False, ee: bool = False
+    robot: Robot, use_video: bool, handover: bool = False, ee: bool = False, help_request: bool = False
 ) -> dict[str, dict]:
     """Dataset features of what the robot observes and does, plus reward, done and success (and the
-    ``handover`` flag with a leader arm, ``action.ee`` with an end-effector device on joints)."""
+    ``handover`` flag with a leader arm, ``action.ee`` with an end-effector device on joints, the
+    ``help_request`` flag with a risk predictor)."""
     if isinstance(robot, EpisodicRobot):
         features = {k: dict(ft) for k, ft in robot.dataset_features.items()}
     else:
@@ -106,7 +109,11 @@ def robot_features(
     for ft in features.values():
         if ft["dtype"] == "video" and not use_video:
             ft["dtype"] = "image"
-    extra = {**(HANDOVER_FEATURES if handover else {}), **(EE_ACTION_FEATURES if ee else {})}
+    extra = {
+        **(HANDOVER_FEATURES if handover else {}),
+        **(EE_ACTION_FEATURES if ee else {}),
+        **(HELP_FEATURES if help_request else {}),
+    }
     return {**features, **OUTCOME_FEATURES, **extra}
 
 
@@ -183,6 +190,14 @@ class EpisodeOutcome:
     frames: int
     intv_frames: int
     success: bool
+    # Requests raised by the risk predictor, and frames the operator watched.
+    help_requests: int = 0
+    attended_frames: int = 0
+
+    @property
+    def missed(self) -> bool:
+        """A failure in which the operator never stepped in (it did not see it coming)."""
+        return not self.success and self.intv_frames == 0
 
 
 @dataclass
@@ -200,6 +215,7 @@ class Session:
     view: LiveView
     interrupts: InterruptGuard
     keys: dict[str, bool] = field(default_factory=dict)
+    help: HelpMonitor | None = None
     step: int = 0
     # Episodes attempted so far in this dataset (saved, dropped as failed, or re-recorded); episode
     # attempt ``a`` resets the world with seed ``cfg.seed + a``.
@@ -217,6 +233,8 @@ class Session:
             "reason": outcome.reason,
             "frames": outcome.frames,
             "intv_frames": outcome.intv_frames,
+            "help_requests": outcome.help_requests,
+            "attended_frames": outcome.attended_frames,
             "policy": None if self.policy is None else str(self.policy.path),
         }
         trace = getattr(self.teleop, "trace", None)
@@ -275,7 +293,9 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
     s.teleop.reset_episode(seed)
     if s.policy is not None:
         s.policy.reset(seed)
-    horizon, streak, intv, any_success = s.horizon(), 0, 0, False
+    if s.help is not None:
+        s.help.reset()
+    horizon, streak, intv, any_success, attended = s.horizon(), 0, 0, False, 0
     operator_active, proposal = False, None
     for t in range(horizon):
         s.rate.start_step()
@@ -286,8 +306,14 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
         if s.policy is not None and (s.policy.recurrent or not operator_active):
             with s.rate.phase("policy"):
                 proposal = s.policy.propose(obs_frame, s.task, s.robot.robot_type)
+        requested = False
+        if s.help is not None:
+            with s.rate.phase("policy"):
+                requested = s.help.step(obs_frame, episode, t)
+            s.teleop.on_help_request(requested)
         with s.rate.phase("operator"):
             command = s.teleop.gate(obs_frame, proposal)
+        attended += s.teleop.attending
         if s.policy is not None and command.active != operator_active:
             operator_active = command.active
             with s.rate.phase("policy"):
@@ -318,16 +344,21 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
             }
             if HANDOVER_FEATURE in s.features:
                 frame[HANDOVER_FEATURE] = np.array([command.handover])
+            if HELP_REQUEST_FEATURE in s.features:
+                frame[HELP_REQUEST_FEATURE] = np.array([requested])
             if EE_ACTION_FEATURE in s.features:
                 ee = command.ee_action if data_class != DataClass.ROBOT else None
                 frame[EE_ACTION_FEATURE] = np.zeros(len(ACTION_NAMES), np.float32) if ee is None else ee
             s.writer.add(frame, data_class)
             s.view.log_step(s.step, episode, obs_frame, action, data_class, intv)
+            if s.help is not None:
+                s.view.log_help(s.help.last_risk, requested, s.help.onset)
         s.step += 1
         s.rate.end_step()
         if reason is not None:
             solved = reason == "success" or (any_success and reason != "failure")
-            return EpisodeOutcome(reason, t + 1, intv, success=solved)
+            requests = 0 if s.help is None else s.help.requests
+            return EpisodeOutcome(reason, t + 1, intv, solved, requests, attended)
     raise SiriusDataError(f"episode horizon must be at least 1 step, got {horizon}")
 
 
@@ -433,6 +464,7 @@ def record_episodes(s: Session) -> dict:
     cfg = s.cfg
     saved: list[int] = []
     discarded = dropped = successes = 0
+    attempts = {"attempted_frames": 0, "attended_frames": 0, "help_requests": 0, "missed_failures": 0}
     save_s = 0.0
     intv_total = round_intv_frames(s.writer.root, s.writer.round_index)
     stopped_by = "num_episodes"
@@ -453,6 +485,11 @@ def record_episodes(s: Session) -> dict:
             break
         keep = outcome.reason in SAVED_REASONS and (outcome.success or cfg.dataset.keep_failed)
         s.log_outcome(outcome, saved=keep)
+        if outcome.reason in SAVED_REASONS:
+            attempts["attempted_frames"] += outcome.frames
+            attempts["attended_frames"] += outcome.attended_frames
+            attempts["help_requests"] += outcome.help_requests
+            attempts["missed_failures"] += outcome.missed
         s.attempts += 1
         if not keep:
             s.writer.discard()
@@ -490,17 +527,21 @@ def record_episodes(s: Session) -> dict:
     summary["dropped_failed"] = dropped
     summary["round_intv_frames"] = intv_total
     summary["save_ms_per_episode"] = 1e3 * save_s / max(len(saved), 1)
+    summary["attempts"] = attempts
     return summary
 
 
 def record(cfg: RecordConfig) -> dict:
     """Record one session as configured; returns the summary (see ``summarize``)."""
     policy = LoadedPolicy(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
+    help_monitor = HelpMonitor(cfg.risk) if cfg.risk.enabled else None
     robot = make_robot(cfg)
     handover, ee = records_handover(cfg), cfg.kinematics.enabled
-    features = robot_features(robot, cfg.dataset.video, handover=handover, ee=ee)
+    features = robot_features(robot, cfg.dataset.video, handover, ee, help_request=help_monitor is not None)
     if policy is not None:
         policy.check_features(features)
+    if help_monitor is not None:
+        help_monitor.check_features(features)
     RoundWriter.check_target(cfg.dataset, features, cfg.resume)
     teleop = None
     listener = None
@@ -518,7 +559,7 @@ def record(cfg: RecordConfig) -> dict:
         with InterruptGuard() as interrupts:
             session = Session(
                 cfg, robot, teleop, policy, writer, features, episode_task(cfg, robot),
-                RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys,
+                RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys, help_monitor,
                 attempts=previous_attempts(cfg, writer),
             )  # fmt: skip
             return record_episodes(session)

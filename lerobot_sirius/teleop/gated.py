@@ -86,6 +86,15 @@ class GatedTeleoperator(Teleoperator, abc.ABC):
     def observe_features(self, features: dict[str, dict]) -> None:
         """Shown the dataset features before the first episode (default: not needed)."""
 
+    def on_help_request(self, requesting: bool) -> None:
+        """Told before each ``gate`` whether the robot asks for help (default: nothing to do, a person
+        is called by the terminal bell or the viewer)."""
+
+    @property
+    def attending(self) -> bool:
+        """Whether the operator watched the last gated frame (default: yes, a person's gaze is not known)."""
+        return True
+
     def episode_events(self) -> set[EpisodeEvent]:
         """Events raised since the last call (default: none)."""
         return set()

@@ -44,12 +44,13 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_sirius.envs.robosuite_env import ACTION_NAMES, RobosuiteEnv
-from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.experts import ExpertStyleConfig, make_expert
 from lerobot_sirius.teleop.gated import GatedTeleoperator, OperatorCommand
 from lerobot_sirius.teleop.operator_trace import (
@@ -67,6 +68,14 @@ TIME_SHORT = "time_short"
 FINAL_BOTTLENECK = "final_bottleneck"
 REPEAT_FAILURE = "repeat_failure"
 DROPPED = "dropped"
+
+
+class Attention(StrEnum):
+    """What the simulated operator watches."""
+
+    ALWAYS = "always"
+    # Only during a help request and ``attention_frames`` after it (or while it drives).
+    ON_REQUEST = "on_request"
 
 
 @TeleoperatorConfig.register_subclass("simulated")
@@ -120,6 +129,11 @@ class SimulatedOperatorConfig(TeleoperatorConfig):
     stuck_loop_frames: int = 100
     # Ranges of the expert's per-episode style.
     style: ExpertStyleConfig = field(default_factory=ExpertStyleConfig)
+    # always: every frame is watched. on_request: only the frames of a help request (``--risk.path``)
+    # and the attention_frames after its last one, and while the operator drives; what happens
+    # unwatched is not seen, so a failure there ends the episode as a failure (docs/risk.md).
+    attention: str = Attention.ALWAYS
+    attention_frames: int = 40
 
 
 @dataclass
@@ -161,6 +175,9 @@ class SimulatedOperator(GatedTeleoperator):
         self.reason: str | None = None
         self._trace = OperatorTrace()
         self._last_action = np.zeros(len(ACTION_NAMES), dtype=np.float32)
+        check_choice(config.attention, list(Attention), "--teleop.attention")
+        self._since_request: int | None = None
+        self._attended = True
 
     def attach(self, env: RobosuiteEnv) -> None:
         """Give the operator the environment whose privileged state it watches."""
@@ -186,6 +203,31 @@ class SimulatedOperator(GatedTeleoperator):
         self.reason = None
         horizon = int(getattr(self.env, "horizon", 0) or 0)
         self._trace = OperatorTrace(seed=seed, horizon=horizon)
+        self._since_request, self._attended = None, True
+
+    def on_help_request(self, requesting: bool) -> None:
+        if requesting:
+            self._since_request = 0
+        elif self._since_request is not None:
+            self._since_request += 1
+
+    @property
+    def attending(self) -> bool:
+        return self._attended
+
+    def _watches(self) -> bool:
+        """Whether this frame is seen: always, or in a request window, or while in control."""
+        if self.config.attention == Attention.ALWAYS or self.watch.active:
+            return True
+        return self._since_request is not None and self._since_request <= self.config.attention_frames
+
+    def _look_away(self, stage: int) -> None:
+        """An unwatched frame: no trouble is noticed, and on looking back the operator judges from
+        the state it then sees (progress, peak stage), not from what it missed."""
+        watch = self.watch
+        watch.trouble_since = watch.clean_since = None
+        watch.improved_at, watch.best_progress = watch.frame, self.expert.progress(self.env)
+        watch.peak_stage = stage
 
     def trace(self) -> OperatorTrace:
         """What the operator did in the current episode so far (takeovers, hand-backs, recoveries, keeps)."""
@@ -212,6 +254,11 @@ class SimulatedOperator(GatedTeleoperator):
             return OperatorCommand(active=True, action=expert_action)
         watch = self.watch
         stage = self._debounced_stage(self.expert.stage(self.env))
+        self._attended = self._watches()
+        if not self._attended:
+            self._look_away(stage)
+            self._end_frame(stage)
+            return OperatorCommand(active=False)
         self._track_progress(stage)
         if watch.active:
             self._maybe_recover(stage)
