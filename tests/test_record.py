@@ -505,7 +505,7 @@ def test_help_requests_gate_the_operators_attention(tmp_path, weak_policy, capsy
     assert attempts["called"]["attended_frames"] == watched.size and attempts["called"]["help_requests"] == 1
     assert attempts["alone"]["attended_frames"] == 0 and attempts["alone"]["help_requests"] == 0
     assert alone["summary"]["successes"] == 0 and attempts["alone"]["missed_failures"] == 1
-    assert "\ahelp requested: episode 0 frame 0" in called["err"] and "help requested" not in alone["err"]
+    assert "\ahelp requested: attempt 0 frame 0" in called["err"] and "help requested" not in alone["err"]
     frames, _ = rrd_file.indexed(rrd, f"/{HELP_ENTITY}", "Scalars:scalars", "frame")
     assert frames.size == watched.size
     assert f"/{HELP_LOG_ENTITY}" in rrd_file.entity_paths(rrd)

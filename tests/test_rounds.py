@@ -9,13 +9,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from PIL import Image
 
 from lerobot_sirius.commands.rounds import banner, parse_args
 from lerobot_sirius.data.labels import DataClass
-from lerobot_sirius.data.round_dataset import read_episodes, read_labels
+from lerobot_sirius.data.round_dataset import read_columns, read_episodes, read_labels
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.report import RESULT_FIELDS
@@ -333,3 +334,32 @@ def test_a_kill_while_the_demo_dataset_was_created_records_it_afresh(tmp_path):
     (root / "meta" / "info.json").write_text("")  # LeRobot was writing it when the kill came; nothing sealed
     ensure_demos(cfg, layout)
     assert len(read_episodes(root)) == 1 and layout.done(record_stage(0))
+
+
+@pytest.mark.slow
+def test_the_risk_predictor_is_refitted_each_round_and_its_requests_are_stored_and_reported(tmp_path):
+    """``--risk.retrain``: round 2 deploys a predictor fitted on memory 1; its requests are in the
+    round dataset (``help_request``) and the outcomes log, and the help table reports them (about 3
+    minutes on 2 cores)."""
+    out = tmp_path / "run"
+    flags = ["--rounds=2", "--env.episode_length=300", "--memory.capacity=20", "--deployment.num_episodes=2",
+             "--risk.retrain=true", "--risk.train.steps=100", "--eval.n_episodes=1",
+             "--rerun=false"]  # fmt: skip
+    done = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, done.stderr[-3000:]
+    layout = RunLayout(out)
+    assert not layout.marker("risk_001").exists() and layout.done("risk_002")
+    assert (layout.risk_run(2) / "pretrained_model" / "model.safetensors").is_file()
+    columns = ["episode_index", "help_request"]
+    flags_of = {r: read_columns(layout.round_dataset(r), columns) for r in (0, 1, 2)}
+    assert not flags_of[0]["help_request"].any() and not flags_of[1]["help_request"].any()
+    saved = [json.loads(line) for line in layout.outcomes(2).read_text().splitlines()]
+    saved = [e for e in saved if e["saved"]]
+    requested = flags_of[2]["help_request"].reshape(-1).astype(int)
+    episode = flags_of[2]["episode_index"].reshape(-1)
+    onsets = [int((np.diff(np.r_[0, requested[episode == e]]) == 1).sum()) for e in np.unique(episode)]
+    assert onsets == [e["help_requests"] for e in saved] and sum(onsets) > 0
+    rows = json.loads(layout.results.read_text())["rounds"]
+    assert rows[1]["risk_auroc"] is None and rows[2]["risk_auroc"] == layout.info("risk_002")["auroc"]
+    assert rows[2]["attention"] == 1.0 and rows[2]["help_requests_per_attempt"] > 0
+    assert "help requests (docs/risk.md)" in done.stdout and "risk AUROC" in done.stdout

@@ -16,7 +16,7 @@ from lerobot_sirius.plugins import register_lerobot_robots
 from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.pipeline import run_rounds
-from lerobot_sirius.rounds.report import results_table
+from lerobot_sirius.rounds.report import help_table, results_table
 from lerobot_sirius.run_lock import run_lock
 
 CONFIG_PATH_FLAG = "--config_path="
@@ -75,5 +75,7 @@ def main(argv: list[str]) -> int:
         rows = run_rounds(cfg)
     print(f"\n{cfg.method} on {cfg.task_name}:\n")
     print(results_table(rows))
+    if cfg.risk.enabled:
+        print("\nhelp requests (docs/risk.md):\n\n" + help_table(rows))
     print("\n" + closing(cfg))
     return 0

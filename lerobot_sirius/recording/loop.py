@@ -309,7 +309,7 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
         requested = False
         if s.help is not None:
             with s.rate.phase("policy"):
-                requested = s.help.step(obs_frame, episode, t)
+                requested = s.help.step(obs_frame, s.attempts, t)
             s.teleop.on_help_request(requested)
         with s.rate.phase("operator"):
             command = s.teleop.gate(obs_frame, proposal)
@@ -537,7 +537,7 @@ def record(cfg: RecordConfig) -> dict:
     help_monitor = HelpMonitor(cfg.risk) if cfg.risk.enabled else None
     robot = make_robot(cfg)
     handover, ee = records_handover(cfg), cfg.kinematics.enabled
-    features = robot_features(robot, cfg.dataset.video, handover, ee, help_request=help_monitor is not None)
+    features = robot_features(robot, cfg.dataset.video, handover, ee, help_request=cfg.risk.stores_flag)
     if policy is not None:
         policy.check_features(features)
     if help_monitor is not None:

@@ -25,6 +25,9 @@ class HelpConfig:
 
     path: Path | None = None
     threshold: float | None = None
+    # Store the help_request feature (false on every frame) even without a predictor, so that every
+    # session of a run (demonstrations, rounds before a predictor exists) has the same features.
+    flag: bool = False
 
     def __post_init__(self) -> None:
         if self.threshold is not None and self.path is None:
@@ -33,6 +36,10 @@ class HelpConfig:
     @property
     def enabled(self) -> bool:
         return self.path is not None
+
+    @property
+    def stores_flag(self) -> bool:
+        return self.enabled or self.flag
 
 
 class HelpMonitor:
@@ -60,7 +67,7 @@ class HelpMonitor:
         self.requesting = self.onset = False
         self.requests = 0
 
-    def step(self, observation: dict, episode: int, frame: int) -> bool:
+    def step(self, observation: dict, attempt: int, frame: int) -> bool:
         """Whether this frame is a request; a new request is announced on the terminal with a bell."""
         self.last_risk = self.model.risk(observation)
         fired = self.last_risk >= self.threshold
@@ -68,7 +75,7 @@ class HelpMonitor:
         if self.onset:
             self.requests += 1
             print(
-                f"{BELL}help requested: episode {episode} frame {frame}, risk {self.last_risk:.2f} "
+                f"{BELL}help requested: attempt {attempt} frame {frame}, risk {self.last_risk:.2f} "
                 f">= {self.threshold:.2f}",
                 file=sys.stderr,
                 flush=True,

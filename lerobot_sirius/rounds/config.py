@@ -16,6 +16,7 @@ from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimE
 from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policy_loading import check_policy_path
+from lerobot_sirius.risk.training import RiskConfig
 from lerobot_sirius.teleop.config import GatedTeleopConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 
@@ -219,6 +220,25 @@ class RobotSessionConfig:
 
 
 @dataclass
+class RoundsRiskConfig:
+    """``--risk.*``: help requests in the run's deployments (docs/risk.md)."""
+
+    # A fixed predictor (a risk-train pretrained_model) for every round, or for round 1 with retrain.
+    path: Path | None = None
+    # Firing threshold (default: the one each predictor was saved with).
+    threshold: float | None = None
+    # Refit the predictor on memory r-1 before round r (r >= 2), like the policy; round 1 then deploys
+    # with ``path``, or without requests (the operator watching every frame) when there is none.
+    retrain: bool = False
+    # How the predictor is fitted each round (``risk-train``'s ``--risk.*``).
+    train: RiskConfig = field(default_factory=RiskConfig)
+
+    @property
+    def enabled(self) -> bool:
+        return self.path is not None or self.retrain
+
+
+@dataclass
 class RoundsConfig:
     """Warm start plus ``rounds`` rounds of deployment and learning (docs/architecture.md, "Data flow")."""
 
@@ -240,6 +260,7 @@ class RoundsConfig:
     eval: RoundsEvalConfig = field(default_factory=RoundsEvalConfig)
     data: DataSourceConfig = field(default_factory=DataSourceConfig)
     pace: PaceConfig = field(default_factory=PaceConfig)
+    risk: RoundsRiskConfig = field(default_factory=RoundsRiskConfig)
     protocol: str = Protocol.ROUNDS.value
     # Episode k of round r resets the world with seed + 10_000 * r + k.
     seed: int = 0

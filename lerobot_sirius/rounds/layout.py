@@ -48,6 +48,10 @@ class RunLayout:
         """The memory after round ``r``: kept episodes of rounds 0..r, as one dataset."""
         return self.root / "memory" / f"round_{r:03d}"
 
+    def risk_run(self, r: int) -> Path:
+        """The risk predictor that round ``r`` deploys with, fitted on memory ``r - 1`` (``risk-train``)."""
+        return self.root / "risk" / f"risk_{r:03d}"
+
     def policy_run(self, k: int) -> Path:
         """Training run of policy pi_k (LeRobot's ``checkpoints/<step>/pretrained_model`` layout)."""
         return self.root / "policies" / f"policy_{k:03d}"

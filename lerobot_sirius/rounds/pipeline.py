@@ -38,6 +38,7 @@ from lerobot_sirius.rounds.report import (
     plot_success,
     write_results,
 )
+from lerobot_sirius.rounds.risk_stage import risk_stage
 from lerobot_sirius.stopping import EXIT_CODES, Interrupted, worker_signals
 from lerobot_sirius.viz.figure import save_timeline_figure
 from lerobot_sirius.viz.session import VizConfig, visualize
@@ -137,6 +138,8 @@ def collect_results(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> 
         memory = layout.info(stages.memory_stage(r))
         deployed = source.info(stages.record_stage(r)) if r > 0 else {}
         work = workload(read_episodes(source.round_dataset(r))) if r > 0 else None
+        risk = layout.info(risk_stage(r)) if layout.done(risk_stage(r)) else {}
+        attempted = deployed.get("attempted_frames")
         rows.append(RoundResult(
             round=r,
             policy=f"policy_{k:03d}",
@@ -160,6 +163,13 @@ def collect_results(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> 
             deployed_policy=deployed.get("deployed_policy"),
             checkpoint_success=evaluation.get("checkpoint_success"),
             still_learning=evaluation.get("still_learning"),
+            attention=deployed.get("attended_frames", 0) / attempted if attempted else None,
+            help_requests_per_attempt=(
+                deployed.get("help_requests", 0) / deployed["attempts"] if attempted else None
+            ),
+            missed_failures=deployed.get("missed_failures", 0),
+            risk_auroc=risk.get("auroc"),
+            risk_frames=(risk["held_out"]["positive"], risk["held_out"]["negative"]) if risk else None,
         ))  # fmt: skip
     return rows
 

@@ -50,6 +50,14 @@ class RoundResult:
     # the last one beat the earliest on the same trials (paired 95 % interval above 0); None otherwise.
     checkpoint_success: list[float] | None = None
     still_learning: bool | None = None
+    # The operator's effort in this round's attempts (docs/risk.md): frames watched per robot frame,
+    # help requests per attempt, failures it never stepped into; and the held-out AUROC (with its
+    # positive / negative frame counts) of the risk predictor refitted for this round, if any.
+    attention: float | None = None
+    help_requests_per_attempt: float | None = None
+    missed_failures: int = 0
+    risk_auroc: float | None = None
+    risk_frames: tuple[int, int] | None = None
 
 
 RESULT_FIELDS = tuple(RoundResult.__dataclass_fields__)
@@ -95,6 +103,19 @@ def results_table(rows: list[RoundResult]) -> str:
         ]
         for r in rows
     ]
+    return format_table(headers, body)
+
+
+def help_table(rows: list[RoundResult]) -> str:
+    """The operator's effort and the predictor per deployment round (for runs with ``--risk.*``)."""
+    rounds = [r for r in rows if r.round > 0]
+    headers = ["round", "team success", "intv ratio", "attention", "requests/attempt", "missed", "risk AUROC",
+               "risk pos/neg"]  # fmt: skip
+    body = [
+        [r.round, r.team_success_rate, r.intervention_ratio, r.attention, r.help_requests_per_attempt,
+         r.missed_failures, r.risk_auroc, "-" if r.risk_frames is None else "/".join(map(str, r.risk_frames))]
+        for r in rounds
+    ]  # fmt: skip
     return format_table(headers, body)
 
 

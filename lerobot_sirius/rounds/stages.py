@@ -32,8 +32,10 @@ from lerobot_sirius.recording.config import RecordConfig, RecordDatasetConfig, S
 from lerobot_sirius.recording.loop import record
 from lerobot_sirius.recording.writer import killed_in_creation
 from lerobot_sirius.references import PolicyRef, local_repo_id
+from lerobot_sirius.risk.help import HelpConfig
 from lerobot_sirius.rounds.config import CheckpointChoice, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
+from lerobot_sirius.rounds.risk_stage import ensure_risk, round_help, round_teleop
 from lerobot_sirius.statistics import mean_per_state, paired_difference, t_interval
 from lerobot_sirius.stopping import EXIT_CODES, Interrupted
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
@@ -82,10 +84,12 @@ def session_dataset(cfg: RoundsConfig, root: Path, name: str, episodes: int, r: 
 
 
 def session_config(
-    cfg: RoundsConfig, dataset: RecordDatasetConfig, policy: Path | None, **options
+    cfg: RoundsConfig, dataset: RecordDatasetConfig, policy: Path | None, risk: HelpConfig | None = None,
+    **options,
 ) -> RecordConfig:
     """A ``lerobot-sirius record`` session of the run: in the simulator, or on the run's robot."""
-    teleop = dataclasses.replace(cfg.teleop)
+    risk = risk or HelpConfig()
+    teleop = round_teleop(dataclasses.replace(cfg.teleop), risk)
     if hasattr(teleop, "task") and cfg.robot is None:
         teleop.task = cfg.env.task
     if dataset.root.exists() and killed_in_creation(dataset.root):
@@ -97,6 +101,7 @@ def session_config(
         policy=PolicyRef(path=policy, device=cfg.policy.device or "cpu"),
         dataset=dataset,
         resume=dataset.root.exists(),
+        risk=risk,
         **options,
     )
 
@@ -109,7 +114,8 @@ def record_config(
     dataset.keep_failed = False
     stop = StopConfig(intv_frames=stop_intv)
     seed = cfg.seed + ROUND_SEED_STRIDE * r
-    return session_config(cfg, dataset, policy, stop=stop, seed=seed, outcomes_log=layout.outcomes(r))
+    help_cfg, log = round_help(cfg, layout, r), layout.outcomes(r)
+    return session_config(cfg, dataset, policy, help_cfg, stop=stop, seed=seed, outcomes_log=log)
 
 
 def finish(layout: RunLayout, stage: str, info: dict, outputs: list[Path], line: str) -> None:
@@ -135,7 +141,8 @@ def check_recording(summary: dict, stage: str) -> None:
 
 def round_info(layout: RunLayout, r: int) -> dict:
     """What a finished round holds (episodes, frames, INTV frames) and its attempts from the outcomes
-    log: how many, how many succeeded, how many failed ones were dropped."""
+    log: how many, how many succeeded, how many failed ones were dropped, and the operator's effort
+    over them (frames watched, help requests, failures it never stepped into)."""
     episodes = read_episodes(layout.round_dataset(r))
     path = layout.outcomes(r)
     text = path.read_text() if path.exists() else ""
@@ -149,6 +156,12 @@ def round_info(layout: RunLayout, r: int) -> dict:
         "team_successes": successes,
         "team_success_rate": successes / len(lines) if lines else None,
         "dropped_failed": sum(not e["saved"] and e["reason"] != "rerecord" for e in lines),
+        "attempted_frames": sum(e["frames"] for e in lines),
+        "attended_frames": sum(e.get("attended_frames", e["frames"]) for e in lines),
+        "help_requests": sum(e.get("help_requests", 0) for e in lines),
+        "missed_failures": sum(
+            not e["success"] and e["intv_frames"] == 0 and e["reason"] != "rerecord" for e in lines
+        ),
     }
 
 
@@ -206,6 +219,7 @@ def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, k: int) -> N
         target = deployment_target(cfg, layout)
         cap = cfg.deployment.num_episodes or cfg.deployment.max_episodes
         policy = layout.deployed_policy(k)
+        ensure_risk(cfg, layout, r)
         start = time.perf_counter()
         if not round_finished(cfg, root, target):
             summary = record(record_config(cfg, layout, r, cap - recorded_episodes(root), policy, target))

@@ -31,6 +31,11 @@ and the clock:
   moves (a grasp that keeps missing), or finds the arm outstretched where the task does not need
   it (left so by the robot), the expert recovers (unfolds the arm, goes home) and tries again.
 
+* *Attention*: with ``attention=on_request`` it watches only the frames of a help request from the
+  robot's risk predictor (``on_help_request``), the ``attention_frames`` after its last one, and the
+  frames it drives; on an unwatched frame it notices nothing, and when it looks again it judges from
+  what it then sees, not from what it missed (docs/risk.md).
+
 Stage falls (a grasp contact lost) count only once they last ``stage_debounce_frames`` frames, since
 contacts flicker. With no robot action (demonstrations) it always acts. Given the same seed, it makes
 the same decisions. ``trace()`` returns what it did in the current episode (an ``OperatorTrace``).
