@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 
 import draccus
+import torch
 
 from lerobot_sirius.formatting import format_table
 from lerobot_sirius.risk.training import RiskTrainConfig, train_risk
@@ -36,6 +37,7 @@ def render(report: dict) -> str:
 
 def main(argv: list[str]) -> int:
     cfg = draccus.parse(config_class=RiskTrainConfig, args=argv)
+    torch.set_num_threads(cfg.torch_threads)
     report = train_risk(cfg)
     print(json.dumps(report) if cfg.json else render(report))
     return 0

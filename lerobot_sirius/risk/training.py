@@ -53,7 +53,8 @@ class RiskConfig:
     # Share of episodes held out for the report.
     held_out_fraction: float = 0.25
     hidden_dims: list[int] = field(default_factory=lambda: [256, 256])
-    steps: int = 2000
+    # A few hundred passes over a round or two of frames; 2000 steps overfitted (docs/risk.md, "Measured").
+    steps: int = 300
     batch_size: int = 256
     lr: float = 1e-3
     weight_decay: float = 1e-4
@@ -77,6 +78,9 @@ class RiskTrainConfig:
     output_dir: Path | None = None
     # Print the report as one JSON object instead of a table.
     json: bool = False
+    # torch threads: a small MLP gains nothing from more, and on a busy CPU extra threads that wait
+    # for cores slow every step many times over (docs/architecture.md, "Measured speeds").
+    torch_threads: int = 1
 
 
 def split_episodes(episodes: np.ndarray, fraction: float, seed: int) -> np.ndarray:
