@@ -11,6 +11,8 @@ policy forgets its plan when the operator takes over (``LoadedPolicy.on_takeover
 is not asked while the operator drives (the operator is shown its last proposal), and at the
 hand-back plans once from the current observation, so the robot never executes a plan made before or
 during the intervention.
+With a risk predictor (``--risk.path``) each frame is also scored before the operator is asked, and
+the operator is told whether the robot requests help (docs/risk.md).
 ``record(cfg)`` is the Python entry point (the rounds command calls it); it returns a summary dict.
 """
 
@@ -235,6 +237,7 @@ class Session:
             "intv_frames": outcome.intv_frames,
             "help_requests": outcome.help_requests,
             "attended_frames": outcome.attended_frames,
+            "missed_failure": outcome.reason in SAVED_REASONS and outcome.missed,
             "policy": None if self.policy is None else str(self.policy.path),
         }
         trace = getattr(self.teleop, "trace", None)

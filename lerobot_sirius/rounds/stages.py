@@ -159,9 +159,7 @@ def round_info(layout: RunLayout, r: int) -> dict:
         "attempted_frames": sum(e["frames"] for e in lines),
         "attended_frames": sum(e.get("attended_frames", e["frames"]) for e in lines),
         "help_requests": sum(e.get("help_requests", 0) for e in lines),
-        "missed_failures": sum(
-            not e["success"] and e["intv_frames"] == 0 and e["reason"] != "rerecord" for e in lines
-        ),
+        "missed_failures": sum(e.get("missed_failure", False) for e in lines),
     }
 
 
