@@ -117,3 +117,7 @@ def test_risk_train_refuses_data_without_interventions(tmp_path, capsys):
     )
     assert missing.returncode == 1 and "--risk.inputs" in missing.stderr
     assert run_inline(capsys, "risk-train", "--dataset.roots=[]").returncode == 1
+    short = write_dataset(tmp_path / "short", [[R] * 5 + [I] * 3] * 4, rounds=[1] * 4)
+    every = run_inline(capsys, "risk-train", f"--dataset.roots=[{short}]", "--risk.eval_horizons=[10]",
+                       "--risk.horizon=10")  # fmt: skip
+    assert every.returncode == 1 and "within 10 frames of an intervention" in every.stderr

@@ -65,6 +65,8 @@ class RiskConfig:
             raise SiriusDataError(f"--risk.target_recall={self.target_recall} must be in (0, 1]")
         if not 0 < self.held_out_fraction < 1:
             raise SiriusDataError(f"--risk.held_out_fraction={self.held_out_fraction} must be in (0, 1)")
+        if not self.eval_horizons:
+            raise SiriusDataError("--risk.eval_horizons must name at least one horizon")
         if min([self.horizon, *self.eval_horizons]) < 1:
             raise SiriusDataError("--risk.horizon and --risk.eval_horizons must be at least 1 frame")
 
@@ -137,6 +139,11 @@ def fit_horizon(
             raise SiriusDataError(
                 f"--dataset.roots: no intervention starts within {horizon} frames in the {name} episodes; "
                 "the predictor learns from interventions (record a deployment with an operator)"
+            )
+        if positive[mask].all():
+            raise SiriusDataError(
+                f"--dataset.roots: every {name} frame is within {horizon} frames of an intervention; "
+                "lower --risk.horizon or add episodes with longer robot stretches"
             )
     config = RiskModelConfig(frames.features, frames.dims, horizon, list(cfg.hidden_dims))
     model = fit(frames.inputs[train], positive[train], config, cfg)
