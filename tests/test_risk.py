@@ -120,4 +120,11 @@ def test_risk_train_refuses_data_without_interventions(tmp_path, capsys):
     short = write_dataset(tmp_path / "short", [[R] * 5 + [I] * 3] * 4, rounds=[1] * 4)
     every = run_inline(capsys, "risk-train", f"--dataset.roots=[{short}]", "--risk.eval_horizons=[10]",
                        "--risk.horizon=10")  # fmt: skip
-    assert every.returncode == 1 and "within 10 frames of an intervention" in every.stderr
+    assert every.returncode == 1 and "(--risk.horizon=10): every training frame is within 10" in every.stderr
+    # A horizon that cannot be scored is reported as such; the saved one must be.
+    partly = run_inline(capsys, "risk-train", f"--dataset.roots=[{short}]", "--risk.eval_horizons=[2,10]",
+                        "--risk.horizon=2", "--risk.steps=20", "--json")  # fmt: skip
+    assert partly.returncode == 0, partly.stderr
+    rows = {r["horizon"]: r for r in json.loads(partly.stdout)["horizons"]}
+    assert rows[2]["skipped"] is None and rows[2]["auroc"] is not None
+    assert "within 10 frames" in rows[10]["skipped"] and rows[10]["auroc"] is None

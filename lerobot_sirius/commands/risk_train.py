@@ -30,6 +30,7 @@ def render(report: dict) -> str:
         "chosen on them",
         format_table(headers, rows),
     ]
+    lines += [f"H={r['horizon']}: not measured: {r['skipped']}" for r in report["horizons"] if r["skipped"]]
     if report["saved"]:
         lines.append(f"saved (H={report['saved_horizon']}): {report['saved']}")
     return "\n".join(lines)

@@ -126,25 +126,41 @@ def counts(positive: np.ndarray, episodes: np.ndarray) -> dict:
     }
 
 
+def unmeasurable(positive: np.ndarray, mask: np.ndarray, horizon: int, name: str) -> str | None:
+    """Why a part of the split cannot train or score a model at ``horizon`` (None: it can)."""
+    if not positive[mask].any():
+        return (
+            f"no intervention starts within {horizon} frames in the {name} episodes; the predictor "
+            "learns from interventions (record a deployment with an operator)"
+        )
+    if positive[mask].all():
+        return (
+            f"every {name} frame is within {horizon} frames of an intervention; lower the horizon or "
+            "add episodes with longer robot stretches"
+        )
+    return None
+
+
 def fit_horizon(
     frames: RiskFrames, horizon: int, held_out: np.ndarray, cfg: RiskConfig
-) -> tuple[RiskModel, dict]:
-    """Fit at ``horizon`` on the training episodes; score on ``held_out``; the model and its report row."""
+) -> tuple[RiskModel | None, dict]:
+    """Fit at ``horizon`` on the training episodes and score on ``held_out``: the model and its report
+    row; no model, and a row saying why (``skipped``), where a part lacks positives or negatives."""
     used, positive = risk_targets(frames.labels, horizon, cfg.demos_negative)
     episode = frames.labels.episode_index
     test = used & np.isin(episode, held_out)
     train = used & ~test
-    for name, mask in (("training", train), ("held-out", test)):
-        if not positive[mask].any():
-            raise SiriusDataError(
-                f"--dataset.roots: no intervention starts within {horizon} frames in the {name} episodes; "
-                "the predictor learns from interventions (record a deployment with an operator)"
-            )
-        if positive[mask].all():
-            raise SiriusDataError(
-                f"--dataset.roots: every {name} frame is within {horizon} frames of an intervention; "
-                "lower --risk.horizon or add episodes with longer robot stretches"
-            )
+    row = {
+        "horizon": horizon,
+        "target_recall": cfg.target_recall,
+        "train": counts(positive[train], episode[train]),
+        "held_out": counts(positive[test], episode[test]),
+    }
+    reasons = [unmeasurable(positive, m, horizon, n) for m, n in ((train, "training"), (test, "held-out"))]
+    skipped = next((r for r in reasons if r is not None), None)
+    if skipped is not None:
+        return None, {**row, "auroc": None, "threshold": None, "precision": None, "recall": None,
+                      "alarm_rate": None, "skipped": skipped}  # fmt: skip
     config = RiskModelConfig(frames.features, frames.dims, horizon, list(cfg.hidden_dims))
     model = fit(frames.inputs[train], positive[train], config, cfg)
     scores = model.predict(frames.inputs[test])
@@ -152,18 +168,10 @@ def fit_horizon(
     threshold = threshold_for_recall(scores, truth, cfg.target_recall)
     precision, recall = precision_recall(scores, truth, threshold)
     model.config.threshold = threshold
-    row = {
-        "horizon": horizon,
-        "auroc": auroc(scores, truth),
-        "threshold": threshold,
-        "target_recall": cfg.target_recall,
-        "precision": precision,
-        "recall": recall,
-        "alarm_rate": float((scores >= threshold).mean()),
-        "train": counts(positive[train], episode[train]),
-        "held_out": counts(truth, episode[test]),
-    }
-    return model, row
+    alarm_rate = float((scores >= threshold).mean())
+    metrics = {"auroc": auroc(scores, truth), "threshold": threshold, "precision": precision,
+               "recall": recall, "alarm_rate": alarm_rate, "skipped": None}  # fmt: skip
+    return model, {**row, **metrics}
 
 
 def train_risk(cfg: RiskTrainConfig) -> dict:
@@ -178,12 +186,17 @@ def train_risk(cfg: RiskTrainConfig) -> dict:
     held_out = split_episodes(
         np.unique(frames.labels.episode_index[used_any]), cfg.risk.held_out_fraction, cfg.risk.seed
     )
-    rows, saved = [], None
+    rows, saved, deployed = [], None, None
     for horizon in sorted({*cfg.risk.eval_horizons, cfg.risk.horizon}):
         model, row = fit_horizon(frames, horizon, held_out, cfg.risk)
         if horizon in cfg.risk.eval_horizons:
             rows.append(row)
-        if horizon == cfg.risk.horizon and cfg.output_dir is not None:
+        if horizon != cfg.risk.horizon:
+            continue
+        if model is None:
+            raise SiriusDataError(f"--dataset.roots (--risk.horizon={horizon}): {row['skipped']}")
+        deployed = row
+        if cfg.output_dir is not None:
             saved = model.save_pretrained(Path(cfg.output_dir) / PRETRAINED_DIR)
     report = {
         "datasets": [str(r) for r in cfg.dataset.roots],
@@ -193,6 +206,7 @@ def train_risk(cfg: RiskTrainConfig) -> dict:
         "horizons": rows,
         "saved": None if saved is None else str(saved),
         "saved_horizon": cfg.risk.horizon,
+        "saved_metrics": deployed,
     }
     if cfg.output_dir is not None:
         (Path(cfg.output_dir) / REPORT_FILE).write_text(json.dumps(report, indent=2))

@@ -62,7 +62,7 @@ def ensure_risk(cfg: RoundsConfig, layout: RunLayout, r: int) -> None:
             dataset=RiskDatasetConfig(roots=[layout.memory(r - 1)]), risk=cfg.risk.train, output_dir=out
         )
         report = train_risk(train_cfg)
-        row = next(h for h in report["horizons"] if h["horizon"] == cfg.risk.train.horizon)
+        row = report["saved_metrics"]
         info = {"memory": layout.relative(layout.memory(r - 1)), **row, "time_s": time.perf_counter() - start}
         layout.finish(stage, info, [out / PRETRAINED_DIR / "model.safetensors"])
         print(
