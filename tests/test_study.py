@@ -17,6 +17,7 @@ import rrd as rrd_file
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.cli import main
+from lerobot_sirius.commands.study import parse_args as parse_study_args
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.statistics import (
     detectable_over_seeds,
@@ -25,7 +26,7 @@ from lerobot_sirius.statistics import (
     t_interval,
 )
 from lerobot_sirius.study.collect import RunResult, trial_outcomes
-from lerobot_sirius.study.report import learning_flags, learning_markdown
+from lerobot_sirius.study.report import config_identity, learning_flags, learning_markdown
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "study_tiny.yaml"
@@ -372,3 +373,13 @@ def test_intervals_are_clipped_and_paired_by_state():
     assert detectable_over_seeds(0.06, 1, 0.8) is None
     assert detectable_over_seeds(0.06, 5, 0.8) < detectable_over_seeds(0.06, 3, 0.8)
     assert np.isfinite(detectable_over_seeds(0.06, 3, 0.8))
+
+
+def test_the_committed_archive_belongs_to_its_config(tmp_path):
+    """Settings added since docs/results/archive was written keep the config's hash at their neutral
+    values (report.ADDED_SETTINGS), so the archive of configs/study_cpu.yaml is still accepted."""
+    archive = REPO / "docs" / "results" / "archive"
+    sha = json.loads((archive / "archive.json").read_text())["config_sha256"]
+    config = REPO / "configs" / "study_cpu.yaml"
+    cfg = parse_study_args([f"--config_path={config}", f"--output_dir={tmp_path}"])
+    assert config_identity(cfg)[1] == sha

@@ -21,7 +21,7 @@ import rerun as rr
 from matplotlib.figure import Figure
 
 from lerobot_sirius.formatting import fmt, shown_path
-from lerobot_sirius.rounds.config import Method
+from lerobot_sirius.rounds.config import Method, RoundsRiskConfig
 from lerobot_sirius.rounds.layout import write_atomic
 from lerobot_sirius.statistics import (
     DIFFERENCE,
@@ -44,6 +44,7 @@ from lerobot_sirius.study.collect import (
 )
 from lerobot_sirius.study.config import Part, StudyConfig
 from lerobot_sirius.study.plan import Stage, StudyLayout, build_plan
+from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 from lerobot_sirius.viz.layout import TimelineLayout
 from lerobot_sirius.viz.timelines import log_timelines
 
@@ -53,10 +54,22 @@ RUN_CONTROLS = (
     "jobs", "launcher", "ray", "only", "dry_run", "report_only", "archive", "output_dir", "base.output_dir",
     "base.pace",
 )  # fmt: skip
+
+
+def encoded_default(config: type, name: str | None = None) -> object:
+    """A config's default (or one field's default) as the hash sees it: encoded, through JSON."""
+    value = config() if name is None else {f.name: f for f in dataclasses.fields(config)}[name].default
+    return json.loads(json.dumps(draccus.encode(value), default=str))
+
+
 # Settings added after studies were archived, with the value that computes what a study computed before
-# they existed: left out of the hash while they hold it, so those archives stay valid.
+# they existed: left out of the hash while they hold it, so those archives stay valid (a test checks
+# the committed archive against its config).
 ADDED_SETTINGS: dict[str, object] = {
-    "base.train.epochs": None, "base.train.max_steps": None, "base.eval.last_k": 3
+    "base.train.epochs": None, "base.train.max_steps": None, "base.eval.last_k": 3,
+    "base.risk": encoded_default(RoundsRiskConfig),
+    "base.teleop.attention": encoded_default(SimulatedOperatorConfig, "attention"),
+    "base.teleop.attention_frames": encoded_default(SimulatedOperatorConfig, "attention_frames"),
 }  # fmt: skip
 WORKLOAD = ("intervention_ratio", "intervention_frequency", "mean_intervention_length")
 # The range each reported quantity lies in (its intervals are clipped to it).
