@@ -2,8 +2,9 @@
 
 The interruptions are timed by the stages' own progress (files they write), not by sleeps, so each
 signal lands in the stage it is meant for. Two sequences run side by side (this machine has two
-cores), each in its own process so that neither watcher waits on the other's interpreter: one stops
-the run with SIGTERM in each stage, the other kills it with SIGKILL.
+cores): one stops the run with SIGTERM in each stage, the other kills it with SIGKILL. Each runs in a
+freshly spawned interpreter: a watcher inside the suite's own process (a thread, or a fork of it),
+late in a CI run, once paused 13 s between two polls and missed a whole training stage.
 """
 
 import json
@@ -27,9 +28,9 @@ from lerobot_sirius.stopping import Interrupted, signals_deferred, stop_on_signa
 from lerobot_sirius.testing.datasets import write_dataset
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "lift_tiny.yaml"
-# 2000 steps: training lasts several seconds even on an idle machine (the tiny policy trains ~270
-# steps/s), so the watcher sees the training stage under way before it ends.
-STEPS, EVAL_TRIALS, DEMOS, EPISODES = 2000, 3, 3, 2
+# 4000 steps: training lasts about 15 s even on an idle machine (the tiny policy trains ~270 steps/s),
+# longer than the longest pause seen between two polls, so the watcher sees the stage under way.
+STEPS, EVAL_TRIALS, DEMOS, EPISODES = 4000, 3, 3, 2
 FLAGS = ["--rounds=1", f"--train.steps={STEPS}", "--train.save_freq=250", "--train.log_freq=10",
          f"--eval.n_episodes={EVAL_TRIALS}", "--rerun=false"]  # fmt: skip
 STOP_S = 10.0
@@ -71,7 +72,7 @@ class Moment:
 
 
 # Where each stage is provably under way, from files that stay in place for seconds while it runs (the
-# training moment is its first complete checkpoint, 1750 of 2000 steps before the end, not its log,
+# training moment is its first complete checkpoint, 3750 of 4000 steps before the end, not its log,
 # which a poll could see only once).
 MOMENTS: dict[str, Moment] = {
     "warm start": Moment("rounds/round_000.outcomes.jsonl", "record_round_000.json"),
@@ -167,7 +168,7 @@ def sigkill_sequence(out: Path) -> dict:
 @pytest.fixture(scope="module")
 def interrupted_runs(tmp_path_factory) -> dict:
     base = tmp_path_factory.mktemp("stopping")
-    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("fork")) as pool:
+    with ProcessPoolExecutor(max_workers=2, mp_context=multiprocessing.get_context("spawn")) as pool:
         term = pool.submit(sigterm_sequence, base / "term")
         kill = pool.submit(sigkill_sequence, base / "kill")
         return {"base": base, "term": term.result(), "kill": kill.result()}
