@@ -2,7 +2,6 @@
 and ordinary CPU scheduling for the test process."""
 
 import os
-import warnings
 
 import pytest
 
@@ -15,15 +14,13 @@ os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
 
 @pytest.fixture(autouse=True)
 def ordinary_scheduling(request):
-    """Put the test process back on the ordinary scheduling policy if a test left it real-time.
+    """Fail a test that leaves the test process on a real-time scheduling policy, and reset it.
 
-    A test of the full suite (not yet identified) leaves this process on SCHED_FIFO 99; every process
-    started afterwards inherits it, and two real-time training threads on two cores then starve any
-    other real-time process of the tests (tests/test_stopping.py's watcher waited 13 s for a core).
-    The warning names the test, so the cause can be found.
+    SVT-AV1 moves the thread that encodes a video to SCHED_FIFO 99 when run as root; every process
+    started afterwards would inherit it (docs/architecture.md, "Video encoding as root"). The project
+    restores the policy after each of its encoding calls; a failure here names a path that does not.
     """
     yield
     if os.sched_getscheduler(0) != os.SCHED_OTHER:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        message = f"{request.node.nodeid} left the test process on a real-time scheduling policy; reset"
-        warnings.warn(message, stacklevel=2)
+        pytest.fail(f"{request.node.nodeid} left the test process on a real-time scheduling policy")

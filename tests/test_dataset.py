@@ -1,12 +1,16 @@
 """Sirius round datasets: written with the helpers, read back by plain LeRobotDataset and from parquet."""
 
 import json
+import os
 
 import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
+from round_datasets import EPISODES, write_camera_rounds
 
 from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.memory import MemoryConfig, plan_memory
+from lerobot_sirius.data.memory_store import materialize
 from lerobot_sirius.data.round_dataset import (
     create_round_dataset,
     label_frame,
@@ -108,3 +112,13 @@ def test_save_episode_without_frames(tmp_path):
 def test_label_frame_sets_both_labels():
     frame = label_frame({}, DataClass.INTV, 3)
     assert frame["class"].tolist() == [I] and frame["round"].tolist() == [3]
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="SVT-AV1 raises the priority of a root process only")
+def test_writing_and_evicting_videos_as_root_keeps_ordinary_scheduling(tmp_path):
+    root = write_camera_rounds(tmp_path / "rounds")  # one camera: LeRobot encodes in this thread
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER, "save_episode left this thread real-time"
+    plan = plan_memory(read_episodes(root), MemoryConfig(capacity=len(EPISODES) - 1, strategy="fifo"))
+    assert plan.evicted
+    materialize(root, plan, tmp_path / "memory")  # delete_episodes re-encodes the kept frames
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER, "delete_episodes left this thread real-time"

@@ -29,7 +29,7 @@ from lerobot_sirius.data.round_dataset import (
     load_info,
     read_episodes,
 )
-from lerobot_sirius.data.video import decoding_backend
+from lerobot_sirius.data.video import decoding_backend, keep_scheduling
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import local_repo_id
 
@@ -83,7 +83,7 @@ def materialize(
     if not plan.evicted:
         shutil.copytree(dataset.root, output_root)
     else:
-        with third_party_output("lerobot.datasets"):
+        with third_party_output("lerobot.datasets"), keep_scheduling():  # it re-encodes the kept videos
             dataset_tools.delete_episodes(
                 dataset, plan.evicted, output_dir=output_root, repo_id=repo_id or local_repo_id(output_root)
             )

@@ -22,6 +22,7 @@ from lerobot_sirius.compat import episode_buffer
 from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
 from lerobot_sirius.data.keys import CLASS_FEATURE, HANDOVER_FEATURE, ROUND_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import DataClass, relabel_preintv, validate_codes
+from lerobot_sirius.data.video import keep_scheduling
 from lerobot_sirius.errors import SiriusDataError
 
 LABEL_FEATURES: dict[str, dict] = {
@@ -88,7 +89,8 @@ def save_episode(
     classes = np.array([int(np.asarray(c).reshape(-1)[0]) for c in buffer[CLASS_FEATURE]], dtype=np.int64)
     relabelled = relabel_preintv(classes, preintv_frames)
     buffer[CLASS_FEATURE] = [np.array([c], dtype=np.int64) for c in relabelled]
-    dataset.save_episode(parallel_encoding=parallel_encoding)
+    with keep_scheduling():
+        dataset.save_episode(parallel_encoding=parallel_encoding)
 
 
 def load_info(root: str | Path) -> dict:
