@@ -145,6 +145,24 @@ def test_rounds_start_from_a_lerobot_record_dataset_and_the_users_trained_policy
     assert deployed["deployed_policy"] == "policy_001" and (out / "policies" / "policy_002").is_dir()
 
 
+def test_rounds_recorded_on_two_workers_hold_the_same_episodes(finished_run, tmp_path):
+    """--deployment.workers=2: the demos and pi_1's round are the one-worker run's, frame for frame."""
+    source, _ = finished_run
+    out = tmp_path / "two_workers"
+    command = rounds_command(out, "--rounds=1", "--deployment.workers=2", "--rerun=false")
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    columns = ["observation.state", "action", "class", "episode_index", "frame_index"]
+    for r in (0, 1):
+        name = f"round_{r:03d}"
+        got, want = (read_columns(run / "rounds" / name, columns) for run in (out, source))
+        for column in columns:
+            np.testing.assert_array_equal(np.asarray(got[column]), np.asarray(want[column]), err_msg=name)
+        logs = [(run / "rounds" / f"{name}.outcomes.jsonl").read_text().splitlines() for run in (out, source)]
+        attempts = [[{k: v for k, v in json.loads(x).items() if k != "policy"} for x in log] for log in logs]
+        assert attempts[0] == attempts[1], name
+
+
 def test_iql_is_a_method_trained_on_another_runs_rounds(finished_run, tmp_path):
     source, _ = finished_run
     text = CONFIG.read_text()

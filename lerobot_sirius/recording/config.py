@@ -15,6 +15,7 @@ from lerobot_sirius.risk.help import HelpConfig
 from lerobot_sirius.teleop.config import GatedTeleopConfig
 from lerobot_sirius.teleop.kinematics import KinematicsConfig
 
+SIMULATED_TELEOP = "simulated"
 
 @dataclass
 class RecordDatasetConfig:
@@ -95,6 +96,10 @@ class RecordConfig:
     # Evaluation trials on a real robot: the policy acts alone and the operator only judges (success or
     # failure keys); a takeover still works, for safety, and ends the trial as a failure.
     judge_only: bool = False
+    # Attempts run at once in worker processes (simulation with the simulated operator only). Attempt a
+    # is seeded seed + a in whichever worker runs it, and attempts are saved in seed order with the
+    # rules of a one-worker session, so the dataset and --outcomes_log do not depend on this number.
+    workers: int = 1
 
     def __post_init__(self) -> None:
         if (self.env is None) == (self.robot is None):
@@ -117,6 +122,12 @@ class RecordConfig:
             raise SiriusDataError("--teleop.attention=on_request needs --risk.path=DIR (who would call it?)")
         if self.judge_only and self.policy.path is None:
             raise SiriusDataError("--judge_only=true needs a policy to judge (--policy.path)")
+        if self.workers < 1:
+            raise SiriusDataError(f"--workers={self.workers} must be at least 1")
+        if self.workers > 1 and (self.env is None or self.teleop.type != SIMULATED_TELEOP):
+            raise SiriusDataError("--workers > 1 needs --env.type (simulation) and --teleop.type=simulated")
+        if self.workers > 1 and (self.display_data or self.display.save is not None):
+            raise SiriusDataError("--display_data / --display.save show one session: use --workers=1")
 
     @property
     def deployment(self) -> bool:

@@ -18,14 +18,16 @@ the operator is told whether the robot requests help (docs/risk.md).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import sys
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from lerobot.robots import make_robot_from_config
@@ -48,7 +50,7 @@ from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.hardware import device_errors, device_label
 from lerobot_sirius.policy_loading import LoadedPolicy
-from lerobot_sirius.recording.config import RecordConfig
+from lerobot_sirius.recording.config import SIMULATED_TELEOP, RecordConfig
 from lerobot_sirius.recording.interrupts import InterruptGuard
 from lerobot_sirius.recording.live_view import LiveView
 from lerobot_sirius.recording.rate import RateKeeper
@@ -67,7 +69,6 @@ OUTCOME_FEATURES: dict[str, dict] = {
 }
 HANDOVER_FEATURES: dict[str, dict] = {HANDOVER_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
 HELP_FEATURES: dict[str, dict] = {HELP_REQUEST_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
-SIMULATED_TELEOP = "simulated"
 # Episode end reasons that keep the episode; "rerecord" and "interrupt" discard it.
 SAVED_REASONS = ("success", "failure", "horizon", "operator_end", "stop")
 KEYBOARD_BINDINGS = {
@@ -186,6 +187,17 @@ def torque_off(robot: Robot) -> None:
         robot.disconnect()
 
 
+class EpisodeSink(Protocol):
+    """Where a session's frames go: the round dataset's writer, or a worker's episode buffer."""
+
+    @property
+    def num_episodes(self) -> int: ...
+
+    def add(self, frame: dict, data_class: DataClass) -> None: ...
+
+    def close(self) -> None: ...
+
+
 @dataclass
 class EpisodeOutcome:
     reason: str
@@ -195,6 +207,8 @@ class EpisodeOutcome:
     # Requests raised by the risk predictor, and frames the operator watched.
     help_requests: int = 0
     attended_frames: int = 0
+    # The simulated operator's trace of the episode (what it saw and did), where it keeps one.
+    operator: dict | None = None
 
     @property
     def missed(self) -> bool:
@@ -210,7 +224,7 @@ class Session:
     robot: Robot
     teleop: GatedTeleoperator
     policy: LoadedPolicy | None
-    writer: RoundWriter
+    writer: RoundWriter | EpisodeSink
     features: dict[str, dict]
     task: str
     rate: RateKeeper
@@ -240,9 +254,8 @@ class Session:
             "missed_failure": outcome.reason in SAVED_REASONS and outcome.missed,
             "policy": None if self.policy is None else str(self.policy.path),
         }
-        trace = getattr(self.teleop, "trace", None)
-        if callable(trace):
-            record["operator"] = trace().to_dict()
+        if outcome.operator is not None:
+            record["operator"] = outcome.operator
         path = Path(self.cfg.outcomes_log)
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path, "a") as f:
@@ -361,7 +374,9 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
         if reason is not None:
             solved = reason == "success" or (any_success and reason != "failure")
             requests = 0 if s.help is None else s.help.requests
-            return EpisodeOutcome(reason, t + 1, intv, solved, requests, attended)
+            trace = getattr(s.teleop, "trace", None)
+            operator = trace().to_dict() if callable(trace) else None
+            return EpisodeOutcome(reason, t + 1, intv, solved, requests, attended, operator)
     raise SiriusDataError(f"episode horizon must be at least 1 step, got {horizon}")
 
 
@@ -377,7 +392,7 @@ def wait_for_reset(s: Session) -> None:
         time.sleep(1.0 / s.cfg.dataset.fps)
 
 
-def previous_attempts(cfg: RecordConfig, writer: RoundWriter) -> int:
+def previous_attempts(cfg: RecordConfig, writer: RoundWriter | EpisodeSink) -> int:
     """Attempts made before this session: lines of ``--outcomes_log``, else the saved episodes.
 
     An attempt is logged as saved just before its episode is written; a kill during that write
@@ -462,8 +477,17 @@ def summarize(s: Session, saved: list[int], stopped_by: str, discarded: int, suc
     }
 
 
-def record_episodes(s: Session) -> dict:
-    """Record until ``num_episodes`` are saved, the stop rule fires, or the operator or a signal stops."""
+def next_attempt(s: Session) -> EpisodeOutcome:
+    """Run attempt ``s.attempts`` in this process, its frames into the writer's buffer."""
+    return run_episode(s, s.writer.num_episodes)
+
+
+def record_episodes(s: Session, attempt: Callable[[Session], EpisodeOutcome] = next_attempt) -> dict:
+    """Record until ``num_episodes`` are saved, the stop rule fires, or the operator or a signal stops.
+
+    ``attempt`` makes attempt ``s.attempts`` and leaves its frames in the writer's buffer: by default
+    here, or taken from a worker process (recording/parallel.py); the rules below are the same.
+    """
     cfg = s.cfg
     saved: list[int] = []
     discarded = dropped = successes = 0
@@ -473,7 +497,7 @@ def record_episodes(s: Session) -> dict:
     stopped_by = "num_episodes"
     progress = tqdm(total=cfg.dataset.num_episodes, desc=f"round {s.writer.round_index}", unit="episode")
     while len(saved) < cfg.dataset.num_episodes:
-        outcome = run_episode(s, s.writer.num_episodes)
+        outcome = attempt(s)
         if outcome.reason == "interrupt":
             s.writer.discard()
             discarded += 1
@@ -513,7 +537,8 @@ def record_episodes(s: Session) -> dict:
         successes += outcome.success
         intv_total += outcome.intv_frames
         progress.update(1)
-        progress.set_postfix(intv_frames=intv_total, success=successes, hz=f"{s.rate.achieved_hz():.1f}")
+        rate = {"hz": f"{s.rate.achieved_hz():.1f}"} if s.rate.steps else {}  # none: workers stepped
+        progress.set_postfix(intv_frames=intv_total, success=successes, **rate)
         if s.interrupts.requested:
             stopped_by = s.interrupts.signal_name
             break
@@ -536,6 +561,22 @@ def record_episodes(s: Session) -> dict:
 
 def record(cfg: RecordConfig) -> dict:
     """Record one session as configured; returns the summary (see ``summarize``)."""
+    if cfg.workers > 1:
+        # recording/parallel.py builds on this module's session, hence the import here.
+        from lerobot_sirius.recording.parallel import record_in_parallel
+
+        return record_in_parallel(cfg)
+    with open_session(cfg) as session:
+        return record_episodes(session)
+
+
+@contextlib.contextmanager
+def open_session(cfg: RecordConfig, buffer: EpisodeSink | None = None) -> Iterator[Session]:
+    """The robot, operator, policy and writer of one session, connected, and closed again afterwards.
+
+    With ``buffer`` (a worker process of a parallel recording) the frames go there instead of to the
+    round dataset, signals are left to the parent, and no keyboard listener or bindings are set up.
+    """
     policy = LoadedPolicy(cfg.policy.path, cfg.policy.device) if cfg.deployment else None
     help_monitor = HelpMonitor(cfg.risk) if cfg.risk.enabled else None
     robot = make_robot(cfg)
@@ -545,27 +586,31 @@ def record(cfg: RecordConfig) -> dict:
         policy.check_features(features)
     if help_monitor is not None:
         help_monitor.check_features(features)
-    RoundWriter.check_target(cfg.dataset, features, cfg.resume)
+    if buffer is None:
+        RoundWriter.check_target(cfg.dataset, features, cfg.resume)
     teleop = None
     listener = None
-    writer = None
+    writer = buffer
     view = LiveView(cfg.display_data, cfg.display.save)
     try:
         with device_errors(device_label("--robot", robot.config)):
             robot.connect()
         teleop = make_teleop(cfg, robot, features)
         check_teleop_actions(teleop, list(features[ACTION]["names"]))
-        writer = RoundWriter.open(cfg.dataset, features, robot.name, cfg.resume)
+        if buffer is None:
+            writer = RoundWriter.open(cfg.dataset, features, robot.name, cfg.resume)
+            listener, keys = session_keys(teleop)
+            print_bindings(teleop, keyboard=listener is not None)
+        else:
+            keys = {}
         realtime = cfg.realtime if cfg.realtime is not None else cfg.teleop.type != SIMULATED_TELEOP
-        listener, keys = session_keys(teleop)
-        print_bindings(teleop, keyboard=listener is not None)
-        with InterruptGuard() as interrupts:
-            session = Session(
+        interrupts = InterruptGuard()
+        with interrupts if buffer is None else contextlib.nullcontext():
+            yield Session(
                 cfg, robot, teleop, policy, writer, features, episode_task(cfg, robot),
                 RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys, help_monitor,
                 attempts=previous_attempts(cfg, writer),
             )  # fmt: skip
-            return record_episodes(session)
     finally:
         if writer is not None:
             writer.close()

@@ -78,6 +78,11 @@ class DeploymentConfig:
     num_episodes: int | None = None
     # Safety cap for the INTV rule (a policy that never needs help would otherwise deploy forever).
     max_episodes: int = 60
+    # Episodes the run's recordings (warm-start demos, deployment rounds) attempt at once, in worker
+    # processes (simulation only). Attempts keep their seeds and are saved in seed order under the
+    # same stopping rule, so a round's data does not depend on this number (docs/architecture.md,
+    # "Parallel recording").
+    workers: int = 1
 
     def __post_init__(self) -> None:
         if (self.intv_fraction is None) == (self.num_episodes is None):
@@ -86,6 +91,8 @@ class DeploymentConfig:
             )
         if self.max_episodes < 1:
             raise SiriusDataError(f"--deployment.max_episodes={self.max_episodes} must be >= 1")
+        if self.workers < 1:
+            raise SiriusDataError(f"--deployment.workers={self.workers} must be >= 1")
 
 
 @dataclass
@@ -283,6 +290,8 @@ class RoundsConfig:
             )
         if self.robot is not None and not self.dataset.single_task:
             raise SiriusDataError("a run on --robot.type needs --dataset.single_task='...' (the task)")
+        if self.robot is not None and self.deployment.workers > 1:
+            raise SiriusDataError("--deployment.workers > 1 runs simulated episodes: a robot records one")
 
     @property
     def task_name(self) -> str:

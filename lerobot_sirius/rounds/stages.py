@@ -115,7 +115,9 @@ def record_config(
     stop = StopConfig(intv_frames=stop_intv)
     seed = cfg.seed + ROUND_SEED_STRIDE * r
     help_cfg, log = round_help(cfg, layout, r), layout.outcomes(r)
-    return session_config(cfg, dataset, policy, help_cfg, stop=stop, seed=seed, outcomes_log=log)
+    return session_config(
+        cfg, dataset, policy, help_cfg, stop=stop, seed=seed, outcomes_log=log, workers=cfg.deployment.workers
+    )
 
 
 def finish(layout: RunLayout, stage: str, info: dict, outputs: list[Path], line: str) -> None:

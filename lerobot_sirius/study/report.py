@@ -52,7 +52,7 @@ from lerobot_sirius.viz.timelines import log_timelines
 # hash (``base.pace`` only feeds the banner's run-time estimate).
 RUN_CONTROLS = (
     "jobs", "launcher", "ray", "only", "dry_run", "report_only", "archive", "output_dir", "base.output_dir",
-    "base.pace",
+    "base.pace", "base.deployment.workers",
 )  # fmt: skip
 
 
