@@ -2,11 +2,15 @@
 
 import json
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
-from round_datasets import EPISODES, write_camera_rounds
+from round_datasets import CAMERA, EPISODES, write_camera_rounds
+from rrd import entity_paths
 
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.memory import MemoryConfig, plan_memory
@@ -122,3 +126,17 @@ def test_writing_and_evicting_videos_as_root_keeps_ordinary_scheduling(tmp_path)
     assert plan.evicted
     materialize(root, plan, tmp_path / "memory")  # delete_episodes re-encodes the kept frames
     assert os.sched_getscheduler(0) == os.SCHED_OTHER, "delete_episodes left this thread real-time"
+
+
+def test_lerobots_own_dataset_viewer_opens_a_round_dataset(tmp_path):
+    """``lerobot-dataset-viz`` (either LeRobot) reads a Sirius round dataset with its video camera."""
+    root = write_camera_rounds(tmp_path / "rounds", repo_id="local/viewed")
+    viewer = Path(sys.executable).with_name("lerobot-dataset-viz")
+    command = [str(viewer), "--repo-id=local/viewed", f"--root={root}", "--episode-index=2", "--save=1",
+               f"--output-dir={tmp_path / 'out'}", "--num-workers=0"]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300)  # offline: conftest
+    assert done.returncode == 0, done.stderr[-2000:]
+    (recording,) = (tmp_path / "out").glob("*.rrd")
+    paths = entity_paths(recording)  # 0.4.4 logs one entity per dimension (/state/0), 0.7 one per feature
+    assert f"/{CAMERA}" in paths, paths
+    assert all(any(p.split("/")[1] == name for p in paths) for name in ("action", "state")), paths
