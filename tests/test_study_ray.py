@@ -15,6 +15,9 @@ import pytest
 from ray_daemons import left_running, ray_daemons
 
 from lerobot_sirius.cli import main
+from lerobot_sirius.commands.study import parse_args
+from lerobot_sirius.study.plan import build_plan
+from lerobot_sirius.study.ray_launcher import on_node, stage_resources
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "study_tiny.yaml"
@@ -99,3 +102,22 @@ def test_the_tiny_study_on_ray_stops_resumes_and_matches_the_local_launcher(tmp_
     assert local.returncode == 0, local.stdout[-3000:] + local.stderr[-3000:]
     assert figures(ray_out) == figures(local_out)
     assert json.loads((ray_out / "study.json").read_text())["stages"]["finished"] == 19
+
+
+def test_with_train_gpus_a_stage_asks_ray_for_a_gpu_and_trains_on_cuda_there(tmp_path, capsys):
+    """A driver without CUDA (this machine, a head node) resolves ``device: cuda`` to cpu; with
+    --ray.train_gpus=1 each stage still asks for a GPU, and given one by Ray it trains on cuda."""
+    cfg = parse_args([f"--config_path={TINY}", f"--output_dir={tmp_path}", *RAY, "--ray.train_gpus=1",
+                      "--base.policy.device=cuda"])  # fmt: skip
+    assert cfg.base.policy.device == "cpu"  # LeRobot's parse on a machine without CUDA
+    stage = build_plan(cfg)[0]
+    assert stage_resources(cfg, stage) == {"num_cpus": 1, "num_gpus": 1}
+    on_gpu = on_node(cfg, gpu_ids=["0"])  # what ray.get_gpu_ids() returns in a task given a GPU
+    assert (on_gpu.base.policy.device, on_gpu.iql_policy.device) == ("cuda", "cuda")
+    assert on_node(cfg, gpu_ids=[]) is cfg and cfg.base.policy.device == "cpu"
+    default = parse_args([f"--config_path={TINY}", f"--output_dir={tmp_path}", *RAY])
+    assert stage_resources(default, stage)["num_gpus"] == 0
+    bad = ["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--ray.train_gpus=-1", "--dry_run"]
+    code = main(bad)
+    err = capsys.readouterr().err
+    assert code == 1 and "--ray.train_gpus=-1.0 must be >= 0" in err and len(err.strip().splitlines()) == 1

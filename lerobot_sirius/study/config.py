@@ -125,6 +125,21 @@ class PilotConfig:
 
 
 @dataclass
+class StudyRayConfig(RayConfig):
+    """``--ray.*`` of the study: where the cluster is, and the GPUs a stage that trains asks for."""
+
+    # GPUs each stage asks Ray for (0: one when the policy's device is CUDA on the driver). A stage
+    # given a GPU trains on it, whatever device the driver resolved: LeRobot turns ``device: cuda``
+    # into ``cpu`` when the config is parsed on a machine without CUDA, such as a cluster's head node.
+    train_gpus: float = 0.0
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.train_gpus < 0:
+            raise SiriusDataError(f"--ray.train_gpus={self.train_gpus} must be >= 0")
+
+
+@dataclass
 class StudyConfig:
     """``lerobot-sirius study --config_path=configs/study_cpu.yaml``."""
 
@@ -140,7 +155,7 @@ class StudyConfig:
     # ``local``: stages in processes on this machine, ``jobs`` at a time; ``ray``: Ray tasks, placed by
     # the CPUs and GPU each asks for (``ray`` says where the cluster is).
     launcher: str = Launcher.LOCAL.value
-    ray: RayConfig = field(default_factory=RayConfig)
+    ray: StudyRayConfig = field(default_factory=StudyRayConfig)
     # Stages run at once by the local launcher, each in its own process (one core each with
     # ``base.torch_threads: 1``).
     jobs: int = 2

@@ -9,6 +9,7 @@ tasks on the nodes that have the CPUs (and GPU) they ask for; ``--jobs`` does no
 
 from __future__ import annotations
 
+import copy
 from types import ModuleType
 
 from lerobot_sirius.ray_session import wait_any
@@ -23,14 +24,31 @@ LOST = 1
 
 def stage_resources(cfg: StudyConfig, stage: Stage) -> dict[str, float]:
     """CPUs for the stage's torch threads or its evaluation workers (whichever is more: they run one
-    after the other), and one GPU when the policy it trains sits on a CUDA device."""
+    after the other), and ``--ray.train_gpus`` GPUs, else one when the policy it trains sits on a CUDA
+    device."""
     base = cfg.base
     policy = cfg.iql_policy if stage.params.get("method") == Method.IQL else base.policy
     device = str(policy.device or "cpu")
-    return {
-        "num_cpus": max(base.torch_threads, base.eval.n_workers),
-        "num_gpus": 1 if device.startswith("cuda") else 0,
-    }
+    gpus = cfg.ray.train_gpus or (1 if device.startswith("cuda") else 0)
+    return {"num_cpus": max(base.torch_threads, base.eval.n_workers), "num_gpus": gpus}
+
+
+def on_node(cfg: StudyConfig, gpu_ids: list) -> StudyConfig:
+    """The study config as a stage runs it on its node: on CUDA when Ray gave the task a GPU (Ray
+    sets ``CUDA_VISIBLE_DEVICES`` to it), since the driver may have resolved the device to CPU."""
+    if not gpu_ids:
+        return cfg
+    cfg = copy.deepcopy(cfg)
+    for policy in (cfg.base.policy, cfg.iql_policy):
+        policy.device = "cuda"
+    return cfg
+
+
+def run_on_node(cfg: StudyConfig, stage: Stage) -> int:
+    """A Ray task: the stage as a local worker runs it, on the GPU Ray gave it if any."""
+    import ray
+
+    return run_logged(on_node(cfg, ray.get_gpu_ids()), stage)
 
 
 class RayLauncher:
@@ -41,7 +59,7 @@ class RayLauncher:
     def __init__(self, cfg: StudyConfig, ray: ModuleType):
         self.cfg = cfg
         self.ray = ray
-        self.task = ray.remote(max_calls=1)(run_logged)
+        self.task = ray.remote(max_calls=1)(run_on_node)
         self.running: dict = {}
 
     def start(self, stage: Stage) -> None:
