@@ -23,14 +23,15 @@ LOST = 1
 
 
 def stage_resources(cfg: StudyConfig, stage: Stage) -> dict[str, float]:
-    """CPUs for the stage's torch threads or its evaluation workers (whichever is more: they run one
-    after the other), and ``--ray.train_gpus`` GPUs, else one when the policy it trains sits on a CUDA
-    device."""
+    """CPUs for the stage's torch threads, its evaluation workers or its recording workers (whichever
+    is most: they run one after the other), and ``--ray.train_gpus`` GPUs, else one when the policy it
+    trains sits on a CUDA device."""
     base = cfg.base
     policy = cfg.iql_policy if stage.params.get("method") == Method.IQL else base.policy
     device = str(policy.device or "cpu")
     gpus = cfg.ray.train_gpus or (1 if device.startswith("cuda") else 0)
-    return {"num_cpus": max(base.torch_threads, base.eval.n_workers), "num_gpus": gpus}
+    cpus = max(base.torch_threads, base.eval.n_workers, base.deployment.workers)
+    return {"num_cpus": cpus, "num_gpus": gpus}
 
 
 def on_node(cfg: StudyConfig, gpu_ids: list) -> StudyConfig:
