@@ -11,12 +11,14 @@ evaluations are cached, so the script resumes where it stopped: rerun the same c
 time per checkpoint is the sum of the train log's per-step update and data times (unaffected by a
 stop and resume; longer when something else shares the cores, which the table notes).
 
-A setting has plateaued at ``n`` samples when, for every training seed of it, success at ``2n``
-differs from success at ``n`` by less than the smallest difference two independent 50-trial success
-rates can show (two-sided 5 %, power 80 %, at the rates measured). The chosen preset is the cheapest
-plateaued setting (least training time to its plateau point) within ``--budget-min`` of training;
-with none, the best plateau within ``--fallback-min``; docs/benchmarks.md, "Learning curves", has the
-figures and the command.
+A setting has plateaued at ``n`` samples when, for every training seed of it, success at every
+larger grid point (2n, 4n, ... up to the largest) differs from success at ``n`` by less than the
+smallest difference two independent 50-trial success rates can show (two-sided 5 %, power 80 %, at
+the rates measured). Comparing with every larger point, not only with ``2n``, keeps the flat start
+of a curve (0 % at 16k and 32k windows) and a slow climb of small steps from counting as a plateau.
+The chosen preset is the cheapest plateaued setting (least training time to its plateau point)
+within ``--budget-min`` of training; with none, the best plateau within ``--fallback-min``;
+docs/benchmarks.md, "Learning curves", has the figures and the command.
 
     MUJOCO_GL=osmesa python scripts/bench_convergence.py --out outputs/bench/convergence \
         --json docs/results/convergence.json --plot docs/results/convergence.png
@@ -106,6 +108,10 @@ def train_unit(unit: Unit, args: argparse.Namespace, demos: Path) -> Path:
     return run
 
 
+def eval_cache(unit: Unit, samples: int, args: argparse.Namespace) -> Path:
+    return args.out / "eval" / unit.name / f"{samples // unit.batch:06d}.json"
+
+
 def evaluate_unit(unit: Unit, run: Path, args: argparse.Namespace) -> list[dict]:
     """Success of every grid checkpoint of ``unit`` on the same seeded trials (cached per checkpoint)."""
     quick = parse_rounds([f"--config_path={QUICKSTART}"])
@@ -113,7 +119,7 @@ def evaluate_unit(unit: Unit, run: Path, args: argparse.Namespace) -> list[dict]
     points = []
     for samples in args.samples:
         step = samples // unit.batch
-        cache = args.out / "eval" / unit.name / f"{step:06d}.json"
+        cache = eval_cache(unit, samples, args)
         if not cache.exists():
             result = evaluate(
                 task=quick.env.task, policy_path=run / "checkpoints" / f"{step:06d}" / "pretrained_model",
@@ -135,13 +141,15 @@ def evaluate_unit(unit: Unit, run: Path, args: argparse.Namespace) -> list[dict]
 
 
 def plateau(curves: list[list[dict]], trials: int) -> dict | None:
-    """The first grid point of a setting where doubling the samples changes success by less than the
-    detectable difference for every seed; None where the grid shows no such point."""
+    """The first grid point of a setting from which no larger budget changes success by the detectable
+    difference, for every seed; None where the grid shows no such point (the last point has no larger
+    one to compare with)."""
     for i in range(len(curves[0]) - 1):
         steady = all(
-            abs(c[i + 1]["success"] - c[i]["success"])
-            < detectable_difference((c[i]["success"] + c[i + 1]["success"]) / 2, trials)
+            abs(c[j]["success"] - c[i]["success"])
+            < detectable_difference((c[i]["success"] + c[j]["success"]) / 2, trials)
             for c in curves
+            for j in range(i + 1, len(c))
         )
         if steady:
             return {
@@ -248,8 +256,8 @@ def main() -> None:
     results = {}
     for unit in tqdm(units_of(args), desc="units", unit="curve"):
         run = args.out / "runs" / unit.name
-        if args.only_report and not (run / "done").exists():
-            continue
+        if args.only_report and not all(eval_cache(unit, n, args).exists() for n in args.samples):
+            continue  # not yet trained and evaluated at every grid point
         if not args.only_report:
             ensure_demos(quick, RunLayout(quick.output_dir))
             start = time.perf_counter()
