@@ -14,8 +14,11 @@ stop and resume; longer when something else shares the cores, which the table no
 A setting has plateaued at ``n`` samples when, for every training seed of it, success at every
 larger grid point (2n, 4n, ... up to the largest) differs from success at ``n`` by less than the
 smallest difference two independent 50-trial success rates can show (two-sided 5 %, power 80 %, at
-the rates measured). Comparing with every larger point, not only with ``2n``, keeps the flat start
-of a curve (0 % at 16k and 32k windows) and a slow climb of small steps from counting as a plateau.
+the rates measured), and no larger point's outcomes differ from those at ``n`` on the same seeded
+trials (exact McNemar test, two-sided 5 %: every checkpoint meets the same 50 worlds, so the paired
+test sees a climb that the independent detectable difference, about 0.2 at 50 trials, hides).
+Comparing with every larger point, not only with ``2n``, keeps the flat start of a curve (0 % at 16k
+and 32k windows) and a slow climb of small steps from counting as a plateau.
 The chosen preset is the cheapest plateaued setting (least training time to its plateau point)
 within ``--budget-min`` of training; with none, the best plateau within ``--fallback-min``;
 docs/benchmarks.md, "Learning curves", has the figures and the command.
@@ -35,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.stats import norm
+from scipy.stats import binomtest, norm
 from tqdm import tqdm
 
 from lerobot_sirius.commands.rounds import parse_args as parse_rounds
@@ -73,6 +76,21 @@ def detectable_difference(p: float, n: int) -> float:
     5 % test detects with 80 % power (normal approximation, rate clipped away from 0 and 1)."""
     p = min(max(p, 0.05), 0.95)
     return (norm.ppf(1 - ALPHA / 2) + norm.ppf(POWER)) * math.sqrt(2 * p * (1 - p) / n)
+
+
+def paired_p(before: list[bool], after: list[bool]) -> float:
+    """Two-sided exact McNemar p-value of a change in success between two checkpoints on the same trials."""
+    gained = sum(not b and a for b, a in zip(before, after, strict=True))
+    lost = sum(b and not a for b, a in zip(before, after, strict=True))
+    return 1.0 if gained + lost == 0 else float(binomtest(gained, gained + lost, 0.5).pvalue)
+
+
+def steady(low: dict, high: dict, trials: int) -> bool:
+    """Success at the larger budget ``high`` is not distinguishable from that at ``low``: neither by the
+    detectable difference of independent rates nor by the paired test on the same trials."""
+    mean = (low["success"] + high["success"]) / 2
+    close = abs(high["success"] - low["success"]) < detectable_difference(mean, trials)
+    return close and paired_p(low["outcomes"], high["outcomes"]) >= ALPHA
 
 
 def train_seconds(run: Path) -> dict[int, float]:
@@ -145,13 +163,7 @@ def plateau(curves: list[list[dict]], trials: int) -> dict | None:
     difference, for every seed; None where the grid shows no such point (the last point has no larger
     one to compare with)."""
     for i in range(len(curves[0]) - 1):
-        steady = all(
-            abs(c[j]["success"] - c[i]["success"])
-            < detectable_difference((c[i]["success"] + c[j]["success"]) / 2, trials)
-            for c in curves
-            for j in range(i + 1, len(c))
-        )
-        if steady:
+        if all(steady(c[i], c[j], trials) for c in curves for j in range(i + 1, len(c))):
             return {
                 "samples": curves[0][i]["samples"],
                 "success": float(np.mean([c[i]["success"] for c in curves])),
