@@ -295,6 +295,11 @@ def test_the_so101_rounds_config_builds_its_devices_and_names_the_missing_port(t
         "--robot.port=/dev/ttyNOPE0",
     ])  # fmt: skip
     assert "--robot.port=/dev/ttyNOPE0" in line and "lerobot-find-port" in line
+    workers = one_line_error(capsys, [
+        "rounds", f"--config_path={config}", f"--output_dir={tmp_path / 'run'}", "--policy.device=cpu",
+        "--deployment.workers=2",
+    ])  # fmt: skip
+    assert "--deployment.workers > 1 runs simulated episodes" in workers
 
 
 ARM_URDF = """<?xml version="1.0"?>
