@@ -119,6 +119,7 @@ def test_with_train_gpus_a_stage_asks_ray_for_a_gpu_and_trains_on_cuda_there(tmp
     assert stage_resources(default, stage)["num_gpus"] == 0
     recorders = parse_args([f"--config_path={TINY}", "--base.deployment.workers=3"])
     assert stage_resources(recorders, stage)["num_cpus"] == 3  # a stage's recording workers run in its task
+    capsys.readouterr()  # the parses above logged LeRobot's switch to cpu
     bad = ["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--ray.train_gpus=-1", "--dry_run"]
     code = main(bad)
     err = capsys.readouterr().err
