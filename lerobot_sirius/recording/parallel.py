@@ -54,7 +54,6 @@ class EpisodeBuffer:
 class AttemptResult:
     """One attempt as a worker ran it: how it ended and its frames with their classes."""
 
-    attempt: int
     outcome: EpisodeOutcome
     frames: list[tuple[dict, DataClass]]
 
@@ -85,7 +84,7 @@ def _serve(cfg: RecordConfig, torch_threads: int, tasks: Queue, results: Queue) 
             except Exception as error:  # sent to the parent, which raises it in order
                 results.put((attempt, error))
                 continue
-            results.put((attempt, AttemptResult(attempt, outcome, buffer.frames)))
+            results.put((attempt, AttemptResult(outcome, buffer.frames)))
 
 
 class AttemptPool:
