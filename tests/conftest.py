@@ -21,6 +21,6 @@ def ordinary_scheduling(request):
     restores the policy after each of its encoding calls; a failure here names a path that does not.
     """
     yield
-    if os.sched_getscheduler(0) != os.SCHED_OTHER:
+    if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         pytest.fail(f"{request.node.nodeid} left the test process on a real-time scheduling policy")

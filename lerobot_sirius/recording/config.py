@@ -17,6 +17,7 @@ from lerobot_sirius.teleop.kinematics import KinematicsConfig
 
 SIMULATED_TELEOP = "simulated"
 
+
 @dataclass
 class RecordDatasetConfig:
     """``--dataset.*``: where and how the round dataset is written."""
