@@ -9,7 +9,7 @@ trials (the quickstart's evaluation seeds). A curve is one (width, batch, traini
 Each unit trains once to the largest grid point, saving a checkpoint at every grid point, and its
 evaluations are cached, so the script resumes where it stopped: rerun the same command. Training
 time per checkpoint is the sum of the train log's per-step update and data times (unaffected by a
-stop and resume; longer when something else shares the cores, which the table notes).
+stop and resume; longer when something else shares the cores: docs/benchmarks.md gives the load).
 
 A setting has plateaued at ``n`` samples when, for every training seed of it, success at every
 larger grid point (2n, 4n, ... up to the largest) differs from success at ``n`` by less than the
