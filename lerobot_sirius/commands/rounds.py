@@ -16,7 +16,7 @@ from lerobot_sirius.plugins import register_lerobot_robots
 from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.pipeline import run_rounds
-from lerobot_sirius.rounds.report import help_table, results_table
+from lerobot_sirius.rounds.report import fleet_table, help_table, results_table
 from lerobot_sirius.run_lock import run_lock
 
 CONFIG_PATH_FLAG = "--config_path="
@@ -77,5 +77,9 @@ def main(argv: list[str]) -> int:
     print(results_table(rows))
     if cfg.risk.enabled:
         print("\nhelp requests (docs/risk.md):\n\n" + help_table(rows))
+    if cfg.fleet.enabled:
+        print(
+            f"\nfleet of {cfg.fleet.robots} robots, {cfg.fleet.operators} operators:\n\n" + fleet_table(rows)
+        )
     print("\n" + closing(cfg))
     return 0

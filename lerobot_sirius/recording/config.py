@@ -68,6 +68,29 @@ class DisplayConfig:
 
 
 @dataclass
+class FleetConfig:
+    """``--fleet.*``: several simulated robots side by side, watched by fewer operators who come when a
+    robot asks for help (recording/fleet.py; docs/risk.md, "A fleet")."""
+
+    robots: int = 1
+    operators: int = 1
+    # Write each frame's state of every robot (alone, waiting, watched, driven) to this JSON file.
+    timeline: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.robots < 1:
+            raise SiriusDataError(f"--fleet.robots={self.robots} must be at least 1")
+        if not 1 <= self.operators <= self.robots:
+            raise SiriusDataError(
+                f"--fleet.operators={self.operators} must be between 1 and --fleet.robots={self.robots}"
+            )
+
+    @property
+    def enabled(self) -> bool:
+        return self.robots > 1
+
+
+@dataclass
 class RecordConfig:
     """Demonstrations (no policy) or gated deployment (``--policy.path``) into one round dataset."""
 
@@ -101,6 +124,7 @@ class RecordConfig:
     # is seeded seed + a in whichever worker runs it, and attempts are saved in seed order with the
     # rules of a one-worker session, so the dataset and --outcomes_log do not depend on this number.
     workers: int = 1
+    fleet: FleetConfig = field(default_factory=FleetConfig)
 
     def __post_init__(self) -> None:
         if (self.env is None) == (self.robot is None):
@@ -129,6 +153,24 @@ class RecordConfig:
             raise SiriusDataError("--workers > 1 needs --env.type (simulation) and --teleop.type=simulated")
         if self.workers > 1 and (self.display_data or self.display.save is not None):
             raise SiriusDataError("--display_data / --display.save show one session: use --workers=1")
+        if self.fleet.enabled:
+            self.check_fleet()
+
+    def check_fleet(self) -> None:
+        """A fleet is simulated robots whose simulated operators come when the predictor calls them."""
+        if self.env is None or self.teleop.type != SIMULATED_TELEOP:
+            raise SiriusDataError(
+                "--fleet.robots > 1 needs --env.type (simulation) and --teleop.type=simulated"
+            )
+        if not self.risk.enabled or getattr(self.teleop, "attention", None) != "on_request":
+            raise SiriusDataError(
+                "--fleet.robots > 1 needs --risk.path=DIR and --teleop.attention=on_request (operators come "
+                "when a robot asks for help)"
+            )
+        if self.workers > 1:
+            raise SiriusDataError("--fleet.robots > 1 steps its robots in one process: use --workers=1")
+        if self.display_data or self.display.save is not None:
+            raise SiriusDataError("--display_data / --display.save show one session: a fleet has several")
 
     @property
     def deployment(self) -> bool:

@@ -24,7 +24,7 @@ import logging
 import os
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -209,11 +209,30 @@ class EpisodeOutcome:
     attended_frames: int = 0
     # The simulated operator's trace of the episode (what it saw and did), where it keeps one.
     operator: dict | None = None
+    # In a fleet (recording/fleet.py): the robot that made the attempt, and the frames it wanted an
+    # operator while none was free.
+    robot: int | None = None
+    waited_frames: int = 0
 
     @property
     def missed(self) -> bool:
         """A failure in which the operator never stepped in (it did not see it coming)."""
         return not self.success and self.intv_frames == 0
+
+    def record(self) -> dict:
+        """How the attempt ended, as ``--outcomes_log`` holds it (less the session's own fields)."""
+        record = {
+            "success": bool(self.success),
+            "reason": self.reason,
+            "frames": self.frames,
+            "intv_frames": self.intv_frames,
+            "help_requests": self.help_requests,
+            "attended_frames": self.attended_frames,
+            "missed_failure": self.reason in SAVED_REASONS and self.missed,
+        }
+        if self.robot is not None:
+            record.update(robot=self.robot, waited_frames=self.waited_frames)
+        return record
 
 
 @dataclass
@@ -245,13 +264,7 @@ class Session:
             "attempt": self.attempts,
             "seed": self.cfg.seed + self.attempts,
             "saved": saved,
-            "success": bool(outcome.success),
-            "reason": outcome.reason,
-            "frames": outcome.frames,
-            "intv_frames": outcome.intv_frames,
-            "help_requests": outcome.help_requests,
-            "attended_frames": outcome.attended_frames,
-            "missed_failure": outcome.reason in SAVED_REASONS and outcome.missed,
+            **outcome.record(),
             "policy": None if self.policy is None else str(self.policy.path),
         }
         if outcome.operator is not None:
@@ -303,6 +316,18 @@ def end_reason(s: Session, events: set[EpisodeEvent], keys: set[str], streak: in
 
 def run_episode(s: Session, episode: int) -> EpisodeOutcome:
     """Run one episode into the dataset's buffer (saving is the caller's decision)."""
+    frames = episode_frames(s, episode)
+    while True:
+        try:
+            next(frames)
+        except StopIteration as done:
+            return done.value
+
+
+def episode_frames(s: Session, episode: int) -> Generator[None, None, EpisodeOutcome]:
+    """One episode, paused at every frame once the robot has scored its risk and before the operator
+    decides; a fleet (recording/fleet.py) steps several of these in lock-step and allots its operators
+    at the pause. Returns the episode's outcome."""
     seed = s.cfg.seed + s.attempts
     if s.episodic:
         s.robot.reset_episode(seed)
@@ -327,6 +352,7 @@ def run_episode(s: Session, episode: int) -> EpisodeOutcome:
             with s.rate.phase("policy"):
                 requested = s.help.step(obs_frame, s.attempts, t)
             s.teleop.on_help_request(requested)
+        yield
         with s.rate.phase("operator"):
             command = s.teleop.gate(obs_frame, proposal)
         attended += s.teleop.attending
@@ -561,11 +587,15 @@ def record_episodes(s: Session, attempt: Callable[[Session], EpisodeOutcome] = n
 
 def record(cfg: RecordConfig) -> dict:
     """Record one session as configured; returns the summary (see ``summarize``)."""
+    # recording/parallel.py and recording/fleet.py build on this module's session, hence the imports here.
     if cfg.workers > 1:
-        # recording/parallel.py builds on this module's session, hence the import here.
         from lerobot_sirius.recording.parallel import record_in_parallel
 
         return record_in_parallel(cfg)
+    if cfg.fleet.enabled:
+        from lerobot_sirius.recording.fleet import record_fleet
+
+        return record_fleet(cfg)
     with open_session(cfg) as session:
         return record_episodes(session)
 

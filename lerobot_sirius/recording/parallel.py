@@ -26,7 +26,7 @@ import torch
 from lerobot_sirius.console import inherit_console
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.errors import SiriusDataError
-from lerobot_sirius.recording.config import RecordConfig
+from lerobot_sirius.recording.config import FleetConfig, RecordConfig
 from lerobot_sirius.recording.loop import EpisodeOutcome, Session, open_session, record_episodes, run_episode
 
 # How often the parent looks for a signal while it waits for the next attempt (seconds).
@@ -59,8 +59,9 @@ class AttemptResult:
 
 
 def worker_config(cfg: RecordConfig) -> RecordConfig:
-    """A worker's session: one process, no outcomes log or dataset of its own (the parent keeps them)."""
-    return dataclasses.replace(cfg, workers=1, outcomes_log=None, resume=False)
+    """A worker's (or a fleet robot's) session: one robot, no outcomes log or dataset of its own (the
+    parent keeps them)."""
+    return dataclasses.replace(cfg, workers=1, outcomes_log=None, resume=False, fleet=FleetConfig())
 
 
 def _serve(cfg: RecordConfig, torch_threads: int, tasks: Queue, results: Queue) -> None:

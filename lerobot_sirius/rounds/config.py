@@ -16,6 +16,7 @@ from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimE
 from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policy_loading import check_policy_path
+from lerobot_sirius.recording.config import FleetConfig
 from lerobot_sirius.risk.training import RiskConfig
 from lerobot_sirius.teleop.config import GatedTeleopConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
@@ -268,6 +269,8 @@ class RoundsConfig:
     data: DataSourceConfig = field(default_factory=DataSourceConfig)
     pace: PaceConfig = field(default_factory=PaceConfig)
     risk: RoundsRiskConfig = field(default_factory=RoundsRiskConfig)
+    # Deploy each round on a simulated fleet of robots watched by fewer operators (docs/risk.md).
+    fleet: FleetConfig = field(default_factory=FleetConfig)
     protocol: str = Protocol.ROUNDS.value
     # Episode k of round r resets the world with seed + 10_000 * r + k.
     seed: int = 0
@@ -292,6 +295,23 @@ class RoundsConfig:
             raise SiriusDataError("a run on --robot.type needs --dataset.single_task='...' (the task)")
         if self.robot is not None and self.deployment.workers > 1:
             raise SiriusDataError("--deployment.workers > 1 runs simulated episodes: a robot records one")
+        if self.fleet.enabled:
+            self.check_fleet()
+
+    def check_fleet(self) -> None:
+        """A fleet round needs a predictor from round 1 on, operators that wait for its calls, and the
+        simulator."""
+        if self.robot is not None:
+            raise SiriusDataError("--fleet.robots > 1 runs simulated robots: not with --robot.type")
+        if self.risk.path is None or getattr(self.teleop, "attention", None) != "on_request":
+            raise SiriusDataError(
+                "--fleet.robots > 1 needs --risk.path=DIR (round 1's predictor) and "
+                "--teleop.attention=on_request"
+            )
+        if self.deployment.workers > 1:
+            raise SiriusDataError(
+                "--fleet.robots > 1 steps its robots in one process: --deployment.workers=1"
+            )
 
     @property
     def task_name(self) -> str:

@@ -170,6 +170,7 @@ def collect_results(cfg: RoundsConfig, layout: RunLayout, source: RunLayout) -> 
             missed_failures=deployed.get("missed_failures", 0),
             risk_auroc=risk.get("auroc"),
             risk_frames=(risk["held_out"]["positive"], risk["held_out"]["negative"]) if risk else None,
+            fleet=deployed.get("fleet"),
         ))  # fmt: skip
     return rows
 

@@ -58,6 +58,8 @@ class RoundResult:
     missed_failures: int = 0
     risk_auroc: float | None = None
     risk_frames: tuple[int, int] | None = None
+    # A fleet round (``--fleet.*``): fleet_metrics of its attempts (per robot, and ROHE).
+    fleet: dict | None = None
 
 
 RESULT_FIELDS = tuple(RoundResult.__dataclass_fields__)
@@ -116,6 +118,22 @@ def help_table(rows: list[RoundResult]) -> str:
          r.missed_failures, r.risk_auroc, "-" if r.risk_frames is None else "/".join(map(str, r.risk_frames))]
         for r in rounds
     ]  # fmt: skip
+    return format_table(headers, body)
+
+
+def fleet_table(rows: list[RoundResult]) -> str:
+    """Per fleet round and robot: attempts, team success, attention, frames waited, missed failures,
+    ROHE (per 1000 frames of human time; the fleet's row scaled by operators / robots)."""
+    headers = ["round", "robot", "attempts", "team success", "attention", "waited", "missed",
+               "ROHE x1000"]  # fmt: skip
+    body = []
+    for r in rows:
+        if r.fleet is None:
+            continue
+        for robot in [*r.fleet["per_robot"], {**r.fleet, "robot": f"fleet ({r.fleet['operators']} op.)"}]:
+            body.append([r.round, robot["robot"], robot["attempts"], robot["team_success_rate"],
+                         robot["attention"], robot["waited_frames"], robot["missed_failures"],
+                         1000 * robot["rohe"]])  # fmt: skip
     return format_table(headers, body)
 
 

@@ -28,7 +28,8 @@ from lerobot_sirius.data.round_dataset import load_info, read_episodes, read_lab
 from lerobot_sirius.data.weighting import compute_weights, relabel
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.evaluation import evaluate, wilson_interval
-from lerobot_sirius.recording.config import RecordConfig, RecordDatasetConfig, StopConfig
+from lerobot_sirius.recording.config import FleetConfig, RecordConfig, RecordDatasetConfig, StopConfig
+from lerobot_sirius.recording.fleet import fleet_metrics
 from lerobot_sirius.recording.loop import record
 from lerobot_sirius.recording.writer import killed_in_creation
 from lerobot_sirius.references import PolicyRef, local_repo_id
@@ -84,7 +85,10 @@ def session_dataset(cfg: RoundsConfig, root: Path, name: str, episodes: int, r: 
 
 
 def session_config(
-    cfg: RoundsConfig, dataset: RecordDatasetConfig, policy: Path | None, risk: HelpConfig | None = None,
+    cfg: RoundsConfig,
+    dataset: RecordDatasetConfig,
+    policy: Path | None,
+    risk: HelpConfig | None = None,
     **options,
 ) -> RecordConfig:
     """A ``lerobot-sirius record`` session of the run: in the simulator, or on the run's robot."""
@@ -115,9 +119,11 @@ def record_config(
     stop = StopConfig(intv_frames=stop_intv)
     seed = cfg.seed + ROUND_SEED_STRIDE * r
     help_cfg, log = round_help(cfg, layout, r), layout.outcomes(r)
+    fleet = cfg.fleet if r >= 1 else FleetConfig()
     return session_config(
-        cfg, dataset, policy, help_cfg, stop=stop, seed=seed, outcomes_log=log, workers=cfg.deployment.workers
-    )
+        cfg, dataset, policy, help_cfg, stop=stop, seed=seed, outcomes_log=log,
+        workers=cfg.deployment.workers, fleet=fleet,
+    )  # fmt: skip
 
 
 def finish(layout: RunLayout, stage: str, info: dict, outputs: list[Path], line: str) -> None:
@@ -141,10 +147,11 @@ def check_recording(summary: dict, stage: str) -> None:
         raise Interrupted(summary["stopped_by"], stage)
 
 
-def round_info(layout: RunLayout, r: int) -> dict:
+def round_info(layout: RunLayout, r: int, fleet: FleetConfig | None = None) -> dict:
     """What a finished round holds (episodes, frames, INTV frames) and its attempts from the outcomes
     log: how many, how many succeeded, how many failed ones were dropped, and the operator's effort
-    over them (frames watched, help requests, failures it never stepped into)."""
+    over them (frames watched, help requests, failures it never stepped into); for a fleet round, the
+    same per robot with the return on human effort."""
     episodes = read_episodes(layout.round_dataset(r))
     path = layout.outcomes(r)
     text = path.read_text() if path.exists() else ""
@@ -162,6 +169,7 @@ def round_info(layout: RunLayout, r: int) -> dict:
         "attended_frames": sum(e.get("attended_frames", e["frames"]) for e in lines),
         "help_requests": sum(e.get("help_requests", 0) for e in lines),
         "missed_failures": sum(e.get("missed_failure", False) for e in lines),
+        **({"fleet": fleet_metrics(lines, fleet.robots, fleet.operators)} if fleet and fleet.enabled else {}),
     }
 
 
@@ -227,7 +235,7 @@ def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, k: int) -> N
             if not round_finished(cfg, root, target):
                 raise SiriusDataError(f"round {r}: recording stopped early ({summary['stopped_by']})")
         info = {
-            **round_info(layout, r),
+            **round_info(layout, r, cfg.fleet),
             "target_intv_frames": target,
             "deployed_policy": f"policy_{k:03d}",
             "deployed_checkpoint": layout.relative(policy),

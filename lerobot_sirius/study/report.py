@@ -21,6 +21,7 @@ import rerun as rr
 from matplotlib.figure import Figure
 
 from lerobot_sirius.formatting import fmt, shown_path
+from lerobot_sirius.recording.config import FleetConfig
 from lerobot_sirius.rounds.config import Method, RoundsRiskConfig
 from lerobot_sirius.rounds.layout import write_atomic
 from lerobot_sirius.statistics import (
@@ -70,6 +71,7 @@ ADDED_SETTINGS: dict[str, object] = {
     "base.risk": encoded_default(RoundsRiskConfig),
     "base.teleop.attention": encoded_default(SimulatedOperatorConfig, "attention"),
     "base.teleop.attention_frames": encoded_default(SimulatedOperatorConfig, "attention_frames"),
+    "base.fleet": encoded_default(FleetConfig),
 }  # fmt: skip
 WORKLOAD = ("intervention_ratio", "intervention_frequency", "mean_intervention_length")
 # The range each reported quantity lies in (its intervals are clipped to it).

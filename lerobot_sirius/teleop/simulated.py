@@ -34,7 +34,8 @@ and the clock:
 * *Attention*: with ``attention=on_request`` it watches only the frames of a help request from the
   robot's risk predictor (``on_help_request``), the ``attention_frames`` after its last one, and the
   frames it drives; on an unwatched frame it notices nothing, and when it looks again it judges from
-  what it then sees, not from what it missed (docs/risk.md).
+  what it then sees, not from what it missed (docs/risk.md). In a fleet, an allocator decides which
+  frames it watches instead (``assign``), among those it wants to.
 
 Stage falls (a grasp contact lost) count only once they last ``stage_debounce_frames`` frames, since
 contacts flicker. With no robot action (demonstrations) it always acts. Given the same seed, it makes
@@ -183,6 +184,7 @@ class SimulatedOperator(GatedTeleoperator):
         check_choice(config.attention, list(Attention), "--teleop.attention")
         self._since_request: int | None = None
         self._attended = True
+        self._assigned: bool | None = None
 
     def attach(self, env: RobosuiteEnv) -> None:
         """Give the operator the environment whose privileged state it watches."""
@@ -220,11 +222,24 @@ class SimulatedOperator(GatedTeleoperator):
     def attending(self) -> bool:
         return self._attended
 
-    def _watches(self) -> bool:
-        """Whether this frame is seen: always, or in a request window, or while in control."""
-        if self.config.attention == Attention.ALWAYS or self.watch.active:
+    @property
+    def wants_attention(self) -> bool:
+        """Whether an operator on call would look at this frame: in a request window, or in control."""
+        if self.watch.active:
             return True
         return self._since_request is not None and self._since_request <= self.config.attention_frames
+
+    def assign(self, assigned: bool | None) -> None:
+        """A fleet's allocator decides whether one of its operators watches this robot's next frames
+        (recording/fleet.py); None leaves it to ``attention``."""
+        self._assigned = assigned
+
+    def _watches(self) -> bool:
+        """Whether this frame is seen: as assigned in a fleet; else always, or in a request window, or
+        while in control."""
+        if self._assigned is not None:
+            return self._assigned
+        return self.config.attention == Attention.ALWAYS or self.wants_attention
 
     def _look_away(self, stage: int) -> None:
         """An unwatched frame: no trouble is noticed, and on looking back the operator judges from

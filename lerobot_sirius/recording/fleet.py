@@ -1,0 +1,236 @@
+"""A fleet in simulation: N robots side by side on one clock, M operators called by help requests.
+
+Every robot is a session of its own (robot, policy, risk predictor, simulated operator) run in this
+process. All robots step one frame at a time together; each frame, once every robot has scored its
+risk, the allocator hands the free operators to the robots that want one (a help request, the
+``--teleop.attention_frames`` after it, or an intervention in progress), highest predicted risk first;
+robots that want one while every operator is busy wait in that queue and go on alone, unwatched. An
+operator stays with its robot until the robot no longer wants it (Fleet-DAgger's setting of limited
+supervisors; docs/risk.md, "A fleet"). With as many operators as robots nobody waits, and each
+attempt is the one a single robot with an ``on_request`` operator would make.
+
+Attempt ``a`` is seeded ``--seed + a`` as everywhere; a robot that finishes an attempt starts the next
+unassigned one at once. Finished attempts are handed to the session's rules
+(:func:`~lerobot_sirius.recording.loop.record_episodes`) in attempt order, as the worker pool does
+(recording/parallel.py); attempts still running when the session stops are thrown away. What an
+attempt does depends on the other robots (whether an operator was free), so a resumed fleet session
+goes on with the next seeds but does not replay the stopped one's timing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from collections.abc import Generator
+from dataclasses import dataclass, field
+from enum import IntEnum
+from pathlib import Path
+
+from lerobot_sirius.recording.config import RecordConfig
+from lerobot_sirius.recording.loop import (
+    SAVED_REASONS,
+    EpisodeOutcome,
+    Session,
+    episode_frames,
+    open_session,
+    record_episodes,
+)
+from lerobot_sirius.recording.parallel import AttemptResult, EpisodeBuffer, worker_config
+from lerobot_sirius.teleop.simulated import SimulatedOperator
+
+
+class RobotState(IntEnum):
+    """What a robot of the fleet is doing at a frame (the timeline's codes)."""
+
+    ALONE = 0  # no operator wanted
+    WAITING = 1  # wants an operator, none is free
+    WATCHED = 2  # an operator watches
+    DRIVEN = 3  # the operator is in control
+
+
+@dataclass
+class FleetRobot:
+    """One robot of the fleet: its session, the attempt it is making, and whether it has an operator."""
+
+    index: int
+    session: Session
+    buffer: EpisodeBuffer
+    attempt: int = -1
+    frames: Generator[None, None, EpisodeOutcome] | None = None
+    assigned: bool = False
+    waited: int = 0  # frames of the current attempt spent waiting for an operator
+
+    @property
+    def operator(self) -> SimulatedOperator:
+        return self.session.teleop
+
+    @property
+    def risk(self) -> float:
+        return self.session.help.last_risk
+
+
+@dataclass
+class RobotTally:
+    """What one robot's attempts added up to (from ``--outcomes_log`` records of finished attempts)."""
+
+    attempts: int = 0
+    successes: int = 0
+    frames: int = 0
+    attended_frames: int = 0
+    intv_frames: int = 0
+    help_requests: int = 0
+    missed_failures: int = 0
+    waited_frames: int = 0
+
+    def add(self, record: dict) -> None:
+        self.attempts += 1
+        self.successes += bool(record["success"])
+        self.frames += record["frames"]
+        self.attended_frames += record["attended_frames"]
+        self.intv_frames += record["intv_frames"]
+        self.help_requests += record["help_requests"]
+        self.missed_failures += bool(record["missed_failure"])
+        self.waited_frames += record["waited_frames"]
+
+    def rates(self) -> dict:
+        """Team success and the operators' attention (frames watched per robot frame)."""
+        return {
+            "team_success_rate": self.successes / self.attempts if self.attempts else None,
+            "attention": self.attended_frames / self.frames if self.frames else None,
+        }
+
+
+def rohe(successes: int, human_frames: int, operators: int, robots: int) -> float:
+    """Return on human effort after Fleet-DAgger: successes per frame of human time (plus one, so that
+    no effort gives a finite figure), scaled by operators / robots so fleets of other sizes compare."""
+    return operators / robots * successes / (1 + human_frames)
+
+
+def fleet_metrics(records: list[dict], robots: int, operators: int) -> dict:
+    """Per robot and for the fleet: team success, attention, waiting, missed failures and ROHE, from
+    the records of the attempts that ended (saved or dropped; not re-recorded or interrupted ones)."""
+    tallies = [RobotTally() for _ in range(robots)]
+    for record in records:
+        if record["reason"] in SAVED_REASONS:
+            tallies[record["robot"]].add(record)
+    total = RobotTally(**{k: sum(getattr(t, k) for t in tallies) for k in vars(RobotTally())})
+    per_robot = [
+        {"robot": i, **vars(t), **t.rates(), "rohe": rohe(t.successes, t.attended_frames, 1, 1)}
+        for i, t in enumerate(tallies)
+    ]
+    return {
+        "robots": robots,
+        "operators": operators,
+        **vars(total),
+        **total.rates(),
+        "rohe": rohe(total.successes, total.attended_frames, operators, robots),
+        "per_robot": per_robot,
+    }
+
+
+@dataclass
+class Fleet:
+    """The robots of a fleet session, stepped together; ``take`` is the session's attempt source."""
+
+    cfg: RecordConfig
+    robots: list[FleetRobot]
+    next_attempt: int
+    finished: dict[int, AttemptResult] = field(default_factory=dict)
+    taken: list[dict] = field(default_factory=list)  # records of the attempts handed to the session
+    timeline: list[list[int]] = field(default_factory=list)  # per frame, each robot's RobotState
+
+    def __post_init__(self) -> None:
+        for robot in self.robots:
+            self.start(robot)
+
+    @property
+    def operators(self) -> int:
+        return self.cfg.fleet.operators
+
+    def start(self, robot: FleetRobot) -> None:
+        """Give ``robot`` the next attempt and run it to its first frame's allocation."""
+        robot.attempt, self.next_attempt = self.next_attempt, self.next_attempt + 1
+        robot.session.attempts, robot.buffer.frames = robot.attempt, []
+        robot.assigned, robot.waited = False, 0
+        robot.frames = episode_frames(robot.session, robot.attempt)
+        self.advance(robot)
+
+    def advance(self, robot: FleetRobot) -> None:
+        """Run ``robot`` to its next frame's allocation; a finished attempt is kept and the next begun."""
+        try:
+            next(robot.frames)
+        except StopIteration as done:
+            outcome: EpisodeOutcome = done.value
+            outcome.robot, outcome.waited_frames = robot.index, robot.waited
+            self.finished[robot.attempt] = AttemptResult(outcome, robot.buffer.frames)
+            self.start(robot)
+
+    def allocate(self) -> None:
+        """Release the operators nobody wants any more, then hand the free ones out, riskiest first."""
+        for robot in self.robots:
+            robot.assigned = robot.assigned and robot.operator.wants_attention
+        free = self.operators - sum(r.assigned for r in self.robots)
+        queue = sorted(
+            (r for r in self.robots if r.operator.wants_attention and not r.assigned),
+            key=lambda r: (-r.risk, r.index),
+        )
+        for robot in queue[:free]:
+            robot.assigned = True
+        for robot in self.robots:
+            robot.operator.assign(robot.assigned)
+            robot.waited += robot.operator.wants_attention and not robot.assigned
+
+    def state(self, robot: FleetRobot) -> RobotState:
+        if robot.operator.watch.active:
+            return RobotState.DRIVEN
+        if robot.assigned:
+            return RobotState.WATCHED
+        return RobotState.WAITING if robot.operator.wants_attention else RobotState.ALONE
+
+    def tick(self) -> None:
+        """One frame of every robot."""
+        self.allocate()
+        self.timeline.append([int(self.state(r)) for r in self.robots])
+        for robot in self.robots:
+            self.advance(robot)
+
+    def take(self, s: Session) -> EpisodeOutcome:
+        """Attempt ``s.attempts`` with its frames in the writer's buffer; an interrupt while stepping."""
+        while s.attempts not in self.finished:
+            if s.interrupts.requested:
+                return EpisodeOutcome("interrupt", 0, 0, False)
+            self.tick()
+        result = self.finished.pop(s.attempts)
+        for frame, data_class in result.frames:
+            s.writer.add(frame, data_class)
+        self.taken.append(result.outcome.record())
+        return result.outcome
+
+    def summary(self) -> dict:
+        """``fleet_metrics`` of the attempts taken, and how busy the operators were on the fleet's clock."""
+        metrics = fleet_metrics(self.taken, len(self.robots), self.operators)
+        clock = len(self.timeline)
+        busy = metrics["attended_frames"] / (self.operators * clock) if clock else None
+        return {**metrics, "clock_frames": clock, "operators_busy": busy}
+
+    def write_timeline(self, path: Path) -> None:
+        """The per-frame states of every robot, as JSON (``--fleet.timeline``; codes: ``RobotState``)."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        codes = {s.name.lower(): int(s) for s in RobotState}
+        path.write_text(json.dumps({"codes": codes, "robots": len(self.robots), "frames": self.timeline}))
+
+
+def record_fleet(cfg: RecordConfig) -> dict:
+    """``record`` with ``--fleet.robots`` > 1: the session writes, the fleet's robots run the attempts."""
+    robot_cfg = worker_config(cfg)
+    with open_session(cfg) as session, contextlib.ExitStack() as stack:
+        robots = []
+        for i in range(cfg.fleet.robots):
+            buffer = EpisodeBuffer()
+            robots.append(FleetRobot(i, stack.enter_context(open_session(robot_cfg, buffer)), buffer))
+        fleet = Fleet(cfg, robots, next_attempt=session.attempts)
+        summary = record_episodes(session, fleet.take)
+        summary["fleet"] = fleet.summary()
+        if cfg.fleet.timeline is not None:
+            fleet.write_timeline(Path(cfg.fleet.timeline))
+        return summary

@@ -1,0 +1,150 @@
+"""A fleet in simulation (``--fleet.robots`` / ``--fleet.operators``): robots side by side on one clock,
+operators handed to the robots that ask for help, riskiest first; in ``record`` and in ``rounds``."""
+
+import json
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from test_record import (  # noqa: F401  (weak_policy is a fixture)
+    classes_of,
+    constant_risk,
+    episode_columns,
+    weak_policy,
+)
+from test_rounds import CONFIG, rounds_command
+
+from lerobot_sirius.cli import main
+from lerobot_sirius.data.round_dataset import read_columns
+from lerobot_sirius.envs.robosuite_env import STATE_NAMES
+from lerobot_sirius.recording.fleet import RobotState, rohe
+from lerobot_sirius.risk.model import RiskModel, RiskModelConfig
+from lerobot_sirius.rounds.layout import RunLayout
+
+HORIZON = 60
+
+
+def varied_risk(path: Path) -> Path:
+    """A linear predictor whose risk differs from robot to robot but fires on every frame (> 0.5)."""
+    torch.manual_seed(0)
+    config = RiskModelConfig(
+        ["observation.state"], [len(STATE_NAMES)], horizon=20, hidden_dims=[], threshold=0.5
+    )
+    model = RiskModel(config)
+    with torch.no_grad():
+        model.net[-1].weight.normal_(0.0, 0.01)
+        model.net[-1].bias.fill_(3.0)
+    return model.save_pretrained(path)
+
+
+def deploy(capsys, root: Path, policy: Path, risk: Path, episodes: int, *extra: str) -> dict:
+    """``lerobot-sirius record`` on Lift with help requests and the on_request operator; its summary."""
+    code = main([
+        "record", "--env.type=robosuite", "--env.task=Lift", f"--env.episode_length={HORIZON}",
+        "--teleop.type=simulated", "--teleop.reaction_frames=3", "--teleop.no_progress_frames=8",
+        "--teleop.attention=on_request", f"--policy.path={policy}", f"--risk.path={risk}",
+        f"--dataset.root={root}", f"--dataset.num_episodes={episodes}", "--dataset.keep_failed=true",
+        "--dataset.video=false", "--seed=7", f"--outcomes_log={root.parent / (root.name + '.jsonl')}", *extra,
+    ])  # fmt: skip
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    return json.loads(captured.out[captured.out.index("{") :])
+
+
+def outcomes(root: Path) -> list[dict]:
+    return [json.loads(line) for line in (root.parent / (root.name + ".jsonl")).read_text().splitlines()]
+
+
+def test_with_an_operator_per_robot_the_fleet_records_what_one_robot_does(tmp_path, weak_policy, capsys):  # noqa: F811
+    """Nobody waits, so each attempt is the one a lone robot with an on_request operator makes."""
+    fires = constant_risk(tmp_path / "fires", 10.0)
+    alone = deploy(capsys, tmp_path / "alone", weak_policy, fires, 5)
+    fleet = deploy(
+        capsys, tmp_path / "fleet", weak_policy, fires, 5, "--fleet.robots=3", "--fleet.operators=3"
+    )
+    assert classes_of(tmp_path / "fleet").keys() == classes_of(tmp_path / "alone").keys()
+    for e, classes in classes_of(tmp_path / "alone").items():
+        np.testing.assert_array_equal(classes_of(tmp_path / "fleet")[e], classes)
+    episodes = list(range(5))
+    alone_actions, fleet_actions = (episode_columns(tmp_path / n, episodes) for n in ("alone", "fleet"))
+    for e in episodes:
+        np.testing.assert_array_equal(fleet_actions[e], alone_actions[e])
+    fleet_log = outcomes(tmp_path / "fleet")
+    assert [e["robot"] for e in fleet_log[:3]] == [0, 1, 2] and {e["waited_frames"] for e in fleet_log} == {0}
+    for lone, mate in zip(outcomes(tmp_path / "alone"), fleet_log, strict=True):
+        assert {k: mate[k] for k in lone} == lone
+    metrics = fleet["fleet"]
+    assert metrics["robots"] == metrics["operators"] == 3 and metrics["attempts"] == 5
+    assert metrics["attended_frames"] == alone["attempts"]["attended_frames"]
+    assert metrics["rohe"] == pytest.approx(rohe(metrics["successes"], metrics["attended_frames"], 3, 3))
+
+
+def test_one_operator_watches_one_robot_at_a_time_riskiest_first(tmp_path, weak_policy, capsys):  # noqa: F811
+    """Every robot asks for help on every frame: the riskiest gets the operator, the others wait
+    unwatched (their failures are missed ones) until it is free again."""
+    risk, root, timeline = varied_risk(tmp_path / "risk"), tmp_path / "fleet", tmp_path / "timeline.json"
+    summary = deploy(capsys, root, weak_policy, risk, 4, "--fleet.robots=3", "--fleet.operators=1",
+                     f"--fleet.timeline={timeline}")  # fmt: skip
+    states = np.array(json.loads(timeline.read_text())["frames"])
+    attended = states >= RobotState.WATCHED
+    assert states.shape[1] == 3 and attended.sum(axis=1).max() == 1
+    assert (states == RobotState.WAITING).any() and (states == RobotState.DRIVEN).any()
+    first = read_columns(root, ["episode_index", "frame_index", "observation.state"])
+    starts = (first["frame_index"].reshape(-1) == 0) & (first["episode_index"].reshape(-1) < 3)
+    model = RiskModel.from_pretrained(risk)
+    risks = [model.risk({"observation.state": s}) for s in np.asarray(first["observation.state"])[starts]]
+    assert len(set(risks)) == 3 and list(states[0]).index(RobotState.WATCHED) == int(np.argmax(risks))
+    log = outcomes(root)
+    metrics = summary["fleet"]
+    assert metrics["attempts"] == len(log) == 4 and metrics["waited_frames"] > 0
+    assert metrics["missed_failures"] == sum(e["missed_failure"] for e in log) > 0
+    for robot in metrics["per_robot"]:
+        mine = [e for e in log if e["robot"] == robot["robot"]]
+        assert robot["attempts"] == len(mine) and robot["waited_frames"] == sum(
+            e["waited_frames"] for e in mine
+        )
+        assert robot["attended_frames"] == sum(e["attended_frames"] for e in mine)
+    assert metrics["rohe"] == pytest.approx(rohe(metrics["successes"], metrics["attended_frames"], 1, 3))
+    assert metrics["operators_busy"] <= 1.0 and metrics["clock_frames"] == len(states)
+
+
+def test_fleet_flags_are_refused_where_they_cannot_work(tmp_path, weak_policy, capsys):  # noqa: F811
+    fires = constant_risk(tmp_path / "fires", 10.0)
+    base = ["record", "--env.type=robosuite", "--env.task=Lift", "--teleop.type=simulated",
+            f"--policy.path={weak_policy}", f"--dataset.root={tmp_path / 'x'}"]  # fmt: skip
+    cases = {
+        "--fleet.operators=3 must be between 1 and --fleet.robots=2": [
+            "--fleet.robots=2", "--fleet.operators=3", f"--risk.path={fires}",
+            "--teleop.attention=on_request"],
+        "--fleet.robots > 1 needs --risk.path=DIR and --teleop.attention=on_request": [
+            "--fleet.robots=2", f"--risk.path={fires}"],
+        "steps its robots in one process": [
+            "--fleet.robots=2", f"--risk.path={fires}", "--teleop.attention=on_request", "--workers=2"],
+    }  # fmt: skip
+    for message, flags in cases.items():
+        assert main([*base, *flags]) == 1
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+    rounds = ["rounds", f"--config_path={CONFIG}", f"--output_dir={tmp_path / 'run'}", "--fleet.robots=2"]
+    assert main([*rounds, "--teleop.attention=on_request"]) == 1
+    assert "--fleet.robots > 1 needs --risk.path=DIR (round 1's predictor)" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
+def test_a_rounds_run_deploys_on_a_fleet_and_reports_it_per_robot(tmp_path):
+    out, fires = tmp_path / "run", constant_risk(tmp_path / "fires", 10.0)
+    flags = ["--rounds=1", "--train.steps=20", "--eval.n_episodes=2", "--rerun=false",
+             "--deployment.num_episodes=3", "--fleet.robots=2", "--fleet.operators=1", f"--risk.path={fires}",
+             "--teleop.attention=on_request"]  # fmt: skip
+    done = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    layout = RunLayout(out)
+    log = [json.loads(line) for line in layout.outcomes(1).read_text().splitlines()]
+    assert {e["robot"] for e in log} == {0, 1}
+    assert "robot" not in json.loads(layout.outcomes(0).read_text().splitlines()[0])  # demos: one robot
+    fleet = json.loads(layout.results.read_text())["rounds"][1]["fleet"]
+    assert fleet["robots"] == 2 and fleet["operators"] == 1 and fleet["attempts"] == len(log)
+    assert sum(r["attempts"] for r in fleet["per_robot"]) == len(log)
+    assert "fleet of 2 robots, 1 operators" in done.stdout and "ROHE x1000" in done.stdout
