@@ -51,3 +51,20 @@ def test_readme_setup_first_step_succeeds_in_a_fresh_clone(clone):
         pytest.skip(f"{argv[0]} is not on PATH")
     result = subprocess.run(argv, cwd=clone, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, f"{first_step!r} failed in a fresh clone: {result.stderr.strip()}"
+
+
+def test_every_test_ci_leaves_out_under_lerobot_07_exists():
+    """pytest ignores a ``--deselect`` that matches nothing, so a renamed test would silently run
+    under 0.7 after all, or a typo hide that the list is stale."""
+    script = (REPO / ".ci" / "run").read_text()
+    listed = re.search(r"^slowest=\((.*?)^\)", script, re.S | re.M)
+    assert listed, ".ci/run: no slowest=(...) list"
+    names = listed.group(1).split()
+    assert names
+    for name in names:
+        path, _, test = name.partition("::")
+        assert (REPO / path).is_file(), f".ci/run names {path}, which does not exist"
+        if test:
+            assert re.search(rf"^def {re.escape(test)}\(", (REPO / path).read_text(), re.M), (
+                f".ci/run names {name}, which does not exist"
+            )
