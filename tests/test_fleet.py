@@ -147,4 +147,5 @@ def test_a_rounds_run_deploys_on_a_fleet_and_reports_it_per_robot(tmp_path):
     fleet = json.loads(layout.results.read_text())["rounds"][1]["fleet"]
     assert fleet["robots"] == 2 and fleet["operators"] == 1 and fleet["attempts"] == len(log)
     assert sum(r["attempts"] for r in fleet["per_robot"]) == len(log)
+    assert "deployment: a fleet of 2 robots with 1 operator(s), attention on_request" in done.stdout
     assert "fleet of 2 robots, 1 operators" in done.stdout and "ROHE x1000" in done.stdout

@@ -45,12 +45,29 @@ def budget_text(cfg: RoundsConfig) -> str:
     return f"{cfg.train.epochs:g} passes over the memory (batch {cfg.train.batch_size}{cap})"
 
 
+def help_text(cfg: RoundsConfig) -> str | None:
+    """Who the operators watch, where the robot asks for help (None: one operator watching everything)."""
+    if not cfg.risk.enabled:
+        return None
+    predictor = str(cfg.risk.path) if cfg.risk.path else "none in round 1"
+    refit = ", refitted each round from round 2" if cfg.risk.retrain else ""
+    attention = getattr(cfg.teleop, "attention", None)
+    fleet = (
+        f"a fleet of {cfg.fleet.robots} robots with {cfg.fleet.operators} operator(s), "
+        if cfg.fleet.enabled
+        else ""
+    )
+    return f"  deployment: {fleet}attention {attention}, help requests from {predictor}{refit}"
+
+
 def banner(cfg: RoundsConfig) -> str:
     """What is about to run, where it goes, and roughly how long it takes."""
     operator = getattr(cfg.teleop, "type", None) or type(cfg.teleop).__name__
     source = f"deployment data from {cfg.source_dir}" if cfg.source_dir else f"operator {operator}"
+    deployment = help_text(cfg)
     return "\n".join([
         f"lerobot-sirius rounds: {cfg.method} on {cfg.task_name}, {cfg.rounds} rounds, {source}",
+        *([deployment] if deployment else []),
         f"  policy {cfg.policy.type}, {budget_text(cfg)} per policy, "
         f"{cfg.eval.n_episodes} evaluation trials per policy",
         f"  output {cfg.output_dir} (rerun the same command to resume)",
