@@ -1,6 +1,7 @@
 """Test-wide settings: no network, headless rendering, one thread per process (2-core CI machine),
-and ordinary CPU scheduling for the test process."""
+ordinary CPU scheduling for the test process, and no logging to a closed capture stream."""
 
+import logging
 import os
 
 import pytest
@@ -24,3 +25,18 @@ def ordinary_scheduling(request):
     if hasattr(os, "sched_getscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
         os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         pytest.fail(f"{request.node.nodeid} left the test process on a real-time scheduling policy")
+
+
+@pytest.fixture(autouse=True)
+def no_logging_to_closed_streams():
+    """Drop logging handlers left on a stream that is now closed.
+
+    A command run in-process under ``capsys`` (``main([...])``) sets LeRobot's console logging up on
+    the test's capture stream, which is closed after the test; a later test that logs before running
+    a command of its own would print a "Logging error" traceback into its own captured stderr.
+    """
+    yield
+    root = logging.getLogger()
+    for handler in list(root.handlers):
+        if getattr(getattr(handler, "stream", None), "closed", False):
+            root.removeHandler(handler)
