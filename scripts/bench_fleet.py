@@ -73,8 +73,13 @@ def record_fleet(args: argparse.Namespace, operators: int, root: Path) -> dict:
     return {
         **summary["fleet"],
         "wall_s": time.perf_counter() - start,
-        "timeline": json.loads(timeline.read_text())["frames"],
+        "timeline": robot_strings(json.loads(timeline.read_text())["frames"]),
     }
+
+
+def robot_strings(frames: list[list[int]]) -> list[str]:
+    """The timeline as one string per robot, a ``RobotState`` digit per frame (compact in the JSON)."""
+    return ["".join(str(f[i]) for f in frames) for i in range(len(frames[0]))] if frames else []
 
 
 def rows_of(setting: dict) -> list[list]:
@@ -97,7 +102,7 @@ def plot_timelines(settings: list[dict], path: Path) -> None:
     )
     cmap = ListedColormap([STATE_COLOURS[s] for s in RobotState])
     for ax, setting in zip(np.atleast_1d(axes), settings, strict=True):
-        states = np.array(setting["timeline"]).T
+        states = np.array([[int(c) for c in robot] for robot in setting["timeline"]])
         ax.imshow(states, aspect="auto", interpolation="nearest", cmap=cmap, vmin=0, vmax=len(RobotState) - 1)
         ax.set_yticks(range(states.shape[0]), [f"robot {i}" for i in range(states.shape[0])])
         ax.set_title(f"{setting['robots']} robots, {setting['operators']} operator(s)", fontsize=9)
