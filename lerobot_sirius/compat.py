@@ -173,6 +173,11 @@ def float_images(batch: dict) -> dict:
 
 # Keys a 0.7 ``PreTrainedConfig`` saves that 0.4.4's config classes (draccus 0.10) reject.
 NEW_POLICY_CONFIG_KEYS = ("dtype", "pretrained_revision")
+# Fields that only 0.7's base config classes have (``PreTrainedConfig``, ``EnvConfig``), with their
+# defaults: a config that holds these computes what it would compute under 0.4.4.
+NEW_CONFIG_FIELD_DEFAULTS: dict[str, object] = {
+    "dtype": None, "pretrained_revision": None, "trust_remote_code": False, "server": None,
+}  # fmt: skip
 
 
 def policy_config(path: str | Path, **kwargs: Any):

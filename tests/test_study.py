@@ -377,7 +377,8 @@ def test_intervals_are_clipped_and_paired_by_state():
 
 def test_the_committed_archive_belongs_to_its_config(tmp_path):
     """Settings added since docs/results/archive was written keep the config's hash at their neutral
-    values (report.ADDED_SETTINGS), so the archive of configs/study_cpu.yaml is still accepted."""
+    values (report.ADDED_SETTINGS), and so do the config fields only LeRobot 0.7 has, so the archive of
+    configs/study_cpu.yaml (written under 0.4.4) is still accepted, under either release."""
     archive = REPO / "docs" / "results" / "archive"
     sha = json.loads((archive / "archive.json").read_text())["config_sha256"]
     config = REPO / "configs" / "study_cpu.yaml"

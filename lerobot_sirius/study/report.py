@@ -20,6 +20,7 @@ import numpy as np
 import rerun as rr
 from matplotlib.figure import Figure
 
+from lerobot_sirius.compat import NEW_CONFIG_FIELD_DEFAULTS
 from lerobot_sirius.formatting import fmt, shown_path
 from lerobot_sirius.recording.config import FleetConfig
 from lerobot_sirius.rounds.config import Method, RoundsRiskConfig
@@ -123,11 +124,25 @@ def measured_seed_sd(runs: dict[str, dict[int, RunResult]]) -> float | None:
     return float(np.sqrt(np.mean(variances))) if variances else None
 
 
+def without_release_fields(tree: object) -> object:
+    """``tree`` without the fields only LeRobot 0.7's config classes have, where they hold their
+    defaults (``compat.NEW_CONFIG_FIELD_DEFAULTS``), so a config hashes alike under both releases."""
+    if isinstance(tree, list):
+        return [without_release_fields(v) for v in tree]
+    if not isinstance(tree, dict):
+        return tree
+    return {
+        k: without_release_fields(v)
+        for k, v in tree.items()
+        if not (k in NEW_CONFIG_FIELD_DEFAULTS and v == NEW_CONFIG_FIELD_DEFAULTS[k])
+    }
+
+
 def config_identity(cfg: StudyConfig) -> tuple[dict, str]:
-    """The config as JSON, and the sha256 of everything in it but ``RUN_CONTROLS`` and the
-    ``ADDED_SETTINGS`` that hold their neutral value."""
+    """The config as JSON, and the sha256 of everything in it but ``RUN_CONTROLS``, the
+    ``ADDED_SETTINGS`` that hold their neutral value, and the fields of one LeRobot release only."""
     encoded = json.loads(json.dumps(draccus.encode(cfg), default=str))
-    kept = json.loads(json.dumps(encoded))
+    kept = without_release_fields(encoded)
     for dotted in (*RUN_CONTROLS, *ADDED_SETTINGS):
         *parents, key = dotted.split(".")
         group = kept
