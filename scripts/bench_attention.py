@@ -39,25 +39,35 @@ from lerobot_sirius.formatting import format_table
 MODES = ("always", "on_request")
 
 
-def record_mode(args: argparse.Namespace, mode: str, root: Path) -> dict:
-    """One ``record`` session in ``mode``; its summary plus the INTV ratio of the recorded frames."""
+def gated_record_argv(args: argparse.Namespace, attention: str, root: Path) -> list[str]:
+    """``lerobot-sirius record`` of ``args.episodes`` help-gated attempts (failed ones kept) into ``root``."""
     argv = [
         "record", "--env.type=robosuite", f"--env.task={args.task}",
         f"--env.episode_length={args.episode_length}", "--teleop.type=simulated",
-        f"--teleop.attention={mode}", f"--teleop.attention_frames={args.attention_frames}",
+        f"--teleop.attention={attention}", f"--teleop.attention_frames={args.attention_frames}",
         f"--policy.path={args.policy}", f"--risk.path={args.risk}", f"--dataset.root={root}",
         f"--dataset.num_episodes={args.episodes}", "--dataset.keep_failed=true", "--dataset.video=false",
         f"--seed={args.seed}",
     ]  # fmt: skip
     if args.threshold is not None:
         argv.append(f"--risk.threshold={args.threshold}")
+    return argv
+
+
+def run_record(argv: list[str], label: str) -> dict:
+    """Run ``record`` in this process with its output captured; its JSON summary."""
     out, err = io.StringIO(), io.StringIO()
-    start = time.perf_counter()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         code = cli(argv)
     if code != 0:
-        raise SystemExit(f"record ({mode}) failed: {err.getvalue()[-2000:]}")
-    summary = json.loads(out.getvalue()[out.getvalue().index("{") :])
+        raise SystemExit(f"record ({label}) failed: {err.getvalue()[-2000:]}")
+    return json.loads(out.getvalue()[out.getvalue().index("{") :])
+
+
+def record_mode(args: argparse.Namespace, mode: str, root: Path) -> dict:
+    """One ``record`` session in ``mode``; its summary plus the INTV ratio of the recorded frames."""
+    start = time.perf_counter()
+    summary = run_record(gated_record_argv(args, mode, root), mode)
     labels = read_labels(root)
     attempts = summary["attempts"]
     n = summary["episodes_saved"]

@@ -17,8 +17,6 @@ JSON and, with ``--plot``, each setting's timeline (who was alone, waiting, watc
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import os
 import tempfile
@@ -34,9 +32,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from bench_attention import gated_record_argv, run_record
 from matplotlib.colors import ListedColormap
 
-from lerobot_sirius.cli import main as cli
 from lerobot_sirius.evaluation import wilson_interval
 from lerobot_sirius.formatting import format_table
 from lerobot_sirius.recording.fleet import RobotState
@@ -53,23 +51,11 @@ def record_fleet(args: argparse.Namespace, operators: int, root: Path) -> dict:
     """One fleet session with ``operators`` operators; its fleet summary and timeline."""
     timeline = root.with_suffix(".timeline.json")
     argv = [
-        "record", "--env.type=robosuite", f"--env.task={args.task}",
-        f"--env.episode_length={args.episode_length}", "--teleop.type=simulated",
-        "--teleop.attention=on_request", f"--teleop.attention_frames={args.attention_frames}",
-        f"--policy.path={args.policy}", f"--risk.path={args.risk}", f"--dataset.root={root}",
-        f"--dataset.num_episodes={args.episodes}", "--dataset.keep_failed=true", "--dataset.video=false",
-        f"--seed={args.seed}", f"--fleet.robots={args.robots}", f"--fleet.operators={operators}",
-        f"--fleet.timeline={timeline}",
+        *gated_record_argv(args, "on_request", root),
+        f"--fleet.robots={args.robots}", f"--fleet.operators={operators}", f"--fleet.timeline={timeline}",
     ]  # fmt: skip
-    if args.threshold is not None:
-        argv.append(f"--risk.threshold={args.threshold}")
-    out, err = io.StringIO(), io.StringIO()
     start = time.perf_counter()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = cli(argv)
-    if code != 0:
-        raise SystemExit(f"record (operators={operators}) failed: {err.getvalue()[-2000:]}")
-    summary = json.loads(out.getvalue()[out.getvalue().index("{") :])
+    summary = run_record(argv, f"operators={operators}")
     return {
         **summary["fleet"],
         "wall_s": time.perf_counter() - start,
