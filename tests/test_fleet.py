@@ -130,6 +130,9 @@ def test_fleet_flags_are_refused_where_they_cannot_work(tmp_path, weak_policy, c
     rounds = ["rounds", f"--config_path={CONFIG}", f"--output_dir={tmp_path / 'run'}", "--fleet.robots=2"]
     assert main([*rounds, "--teleop.attention=on_request"]) == 1
     assert "--fleet.robots > 1 needs --risk.path=DIR (round 1's predictor)" in capsys.readouterr().err
+    gated = [*rounds, f"--risk.path={fires}", "--teleop.attention=on_request"]
+    assert main([*gated, f"--fleet.timeline={tmp_path / 't.json'}"]) == 1
+    assert "--fleet.timeline is record's" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
 
 
@@ -147,5 +150,7 @@ def test_a_rounds_run_deploys_on_a_fleet_and_reports_it_per_robot(tmp_path):
     fleet = json.loads(layout.results.read_text())["rounds"][1]["fleet"]
     assert fleet["robots"] == 2 and fleet["operators"] == 1 and fleet["attempts"] == len(log)
     assert sum(r["attempts"] for r in fleet["per_robot"]) == len(log)
+    states = np.array(json.loads(layout.fleet_timeline(1).read_text())["frames"])
+    assert states.shape[1] == 2 and (states >= RobotState.WATCHED).sum(axis=1).max() == 1
     assert "deployment: a fleet of 2 robots with 1 operator(s), attention on_request" in done.stdout
     assert "fleet of 2 robots, 1 operators" in done.stdout and "ROHE x1000" in done.stdout

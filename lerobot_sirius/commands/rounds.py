@@ -52,12 +52,13 @@ def help_text(cfg: RoundsConfig) -> str | None:
     predictor = str(cfg.risk.path) if cfg.risk.path else "none in round 1"
     refit = ", refitted each round from round 2" if cfg.risk.retrain else ""
     attention = getattr(cfg.teleop, "attention", None)
+    watched = f"attention {attention}, " if attention else ""
     fleet = (
         f"a fleet of {cfg.fleet.robots} robots with {cfg.fleet.operators} operator(s), "
         if cfg.fleet.enabled
         else ""
     )
-    return f"  deployment: {fleet}attention {attention}, help requests from {predictor}{refit}"
+    return f"  deployment: {fleet}{watched}help requests from {predictor}{refit}"
 
 
 def banner(cfg: RoundsConfig) -> str:

@@ -312,6 +312,11 @@ class RoundsConfig:
             raise SiriusDataError(
                 "--fleet.robots > 1 steps its robots in one process: --deployment.workers=1"
             )
+        if self.fleet.timeline is not None:
+            raise SiriusDataError(
+                "--fleet.timeline is record's: rounds writes each round's to "
+                "RUN/rounds/round_NNN.fleet_timeline.json"
+            )
 
     @property
     def task_name(self) -> str:

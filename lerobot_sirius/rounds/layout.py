@@ -44,6 +44,11 @@ class RunLayout:
         included (``record --outcomes_log``)."""
         return self.root / "rounds" / f"round_{r:03d}.outcomes.jsonl"
 
+    def fleet_timeline(self, r: int) -> Path:
+        """Each frame's state of every robot of round ``r``'s fleet (``record --fleet.timeline``; of the
+        round's last session when it was resumed)."""
+        return self.root / "rounds" / f"round_{r:03d}.fleet_timeline.json"
+
     def memory(self, r: int) -> Path:
         """The memory after round ``r``: kept episodes of rounds 0..r, as one dataset."""
         return self.root / "memory" / f"round_{r:03d}"

@@ -119,7 +119,7 @@ def record_config(
     stop = StopConfig(intv_frames=stop_intv)
     seed = cfg.seed + ROUND_SEED_STRIDE * r
     help_cfg, log = round_help(cfg, layout, r), layout.outcomes(r)
-    fleet = cfg.fleet if r >= 1 else FleetConfig()
+    fleet = dataclasses.replace(cfg.fleet, timeline=layout.fleet_timeline(r)) if r >= 1 else FleetConfig()
     return session_config(
         cfg, dataset, policy, help_cfg, stop=stop, seed=seed, outcomes_log=log,
         workers=cfg.deployment.workers, fleet=fleet,
