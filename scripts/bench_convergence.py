@@ -235,6 +235,25 @@ def plot(results: dict[str, dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def measured_settings(results: dict[str, dict], summary: dict, demos: Path) -> dict:
+    """Each setting's plateau, in the form ``lerobot_sirius/rounds/plateau.py`` reads for the banner."""
+    quick = parse_rounds([f"--config_path={QUICKSTART}"])
+    frames = json.loads((demos / "meta" / "info.json").read_text())["total_frames"]
+    settings = []
+    for setting, entry in summary["settings"].items():
+        unit = next(Unit(**r["unit"]) for r in results.values() if Unit(**r["unit"]).setting == setting)
+        plateau = entry["plateau"]
+        settings.append({
+            "task": quick.env.task, "num_demos": quick.warm_start.num_demos, "demo_frames": frames,
+            "rnn_num_layers": BCRNNConfig(preset="cpu").rnn_num_layers, "rnn_hidden_dim": unit.width,
+            "optimizer_lr": quick.policy.optimizer_lr, "batch_size": unit.batch,
+            "plateau_samples": plateau["samples"] if plateau else None, "training_seeds": entry["seeds"],
+            "largest_samples": max(p["samples"] for r in results.values() for p in r["points"]),
+        })  # fmt: skip
+    source = 'scripts/bench_convergence.py (docs/benchmarks.md, "Learning curves")'
+    return {"source": source, "settings": settings}
+
+
 def units_of(args: argparse.Namespace) -> list[Unit]:
     """Seed 0 of every width and batch, then the extra seeds of ``--extra-seeds`` settings."""
     units = [Unit(w, b, 0) for w in args.widths for b in args.batches]
@@ -256,14 +275,19 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=2)
     parser.add_argument("--trials", type=int, default=50)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--torch-threads", type=int, default=None,
+                        help="torch threads for training (default: the quickstart's)")  # fmt: skip
     parser.add_argument("--budget-min", type=float, default=10.0)
     parser.add_argument("--fallback-min", type=float, default=30.0)
     parser.add_argument("--only-report", action="store_true", help="no training or evaluation")
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--plot", type=Path, default=None)
+    parser.add_argument("--plateaus", type=Path, default=None,
+                        help="write the plateaus here (lerobot_sirius/rounds/plateaus.json)")  # fmt: skip
     args = parser.parse_args()
     args.samples = sorted(args.samples)
-    quick = parse_rounds([f"--config_path={QUICKSTART}", f"--output_dir={args.out / 'demos'}"])
+    threads = [] if args.torch_threads is None else [f"--torch_threads={args.torch_threads}"]
+    quick = parse_rounds([f"--config_path={QUICKSTART}", f"--output_dir={args.out / 'demos'}", *threads])
     limit_threads(quick)
     results = {}
     for unit in tqdm(units_of(args), desc="units", unit="curve"):
@@ -284,10 +308,13 @@ def main() -> None:
     print(json.dumps(summary, indent=2))
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        command = vars(args) | {key: str(getattr(args, key)) for key in ("out", "json", "plot")}
+        command = vars(args) | {key: str(getattr(args, key)) for key in ("out", "json", "plot", "plateaus")}
         args.json.write_text(json.dumps({"command": command, "units": results, **summary}, indent=2))
     if args.plot and results:
         plot(results, args.plot)
+    if args.plateaus and summary:
+        demos = RunLayout(quick.output_dir).round_dataset(0)
+        args.plateaus.write_text(json.dumps(measured_settings(results, summary, demos), indent=2) + "\n")
 
 
 if __name__ == "__main__":

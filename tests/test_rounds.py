@@ -20,6 +20,7 @@ from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import read_columns, read_episodes, read_labels
 from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import BCRNNPolicy
 from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.rounds.plateau import plateau_text
 from lerobot_sirius.rounds.report import RESULT_FIELDS
 from lerobot_sirius.rounds.stages import ensure_demos, record_stage
 
@@ -246,6 +247,32 @@ def test_the_quickstart_banner_estimate_is_within_a_quarter_of_the_time_the_read
     estimate = cfg.estimated_minutes()
     assert abs(estimate - stated) <= 0.25 * stated, (estimate, stated)
     assert f"expected run time: about {estimate:.0f} min on a 2-core CPU" in banner(cfg)
+
+
+def test_the_banner_says_whether_pi_1_trains_to_its_measured_plateau(tmp_path):
+    """On, off and beyond the grid of a measured setting, by steps and by passes over the memory."""
+    quick = parse_args([f"--config_path={CONFIG.parent / 'quickstart.yaml'}"])
+    measured = {
+        "task": "NutAssemblySquare", "num_demos": 30, "demo_frames": 4000, "rnn_num_layers": 2,
+        "rnn_hidden_dim": quick.policy.rnn_hidden_dim, "optimizer_lr": quick.policy.optimizer_lr,
+        "batch_size": 64, "plateau_samples": 512_000, "training_seeds": 2, "largest_samples": 1_024_000,
+    }  # fmt: skip
+    path = tmp_path / "plateaus.json"
+
+    def text(*flags: str, **changes) -> str:
+        path.write_text(json.dumps({"settings": [measured | changes]}))
+        cfg = parse_args([f"--config_path={CONFIG.parent / 'quickstart.yaml'}", *flags])
+        return plateau_text(cfg, path)
+
+    assert "pi_1 trains 256k windows, OFF the plateau" in text() and "a smoke run" in text()
+    assert "on the plateau" in text("--train.steps=8000") and "(from 512k, 2 training seeds)" in text()
+    assert "512k windows, on the plateau" in text("--train.epochs=128", "--train.max_steps=9000")
+    assert "OFF the plateau" in text("--train.epochs=128", "--train.max_steps=4000")
+    assert "not plateaued within the 1024k" in text("--train.steps=16000", plateau_samples=None)
+    assert "none measured" in text("--train.batch_size=16")
+    assert "none measured" in text("--policy.rnn_hidden_dim=64")
+    assert "none measured" in text("--warm_start.num_demos=10")
+    assert plateau_text(quick, tmp_path / "absent.json").startswith("  learning curve: none measured")
 
 
 def test_evaluation_files_name_checkpoints_relative_to_the_run(finished_run):

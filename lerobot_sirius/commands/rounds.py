@@ -16,6 +16,7 @@ from lerobot_sirius.plugins import register_lerobot_robots
 from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.pipeline import run_rounds
+from lerobot_sirius.rounds.plateau import plateau_text
 from lerobot_sirius.rounds.report import fleet_table, help_table, results_table
 from lerobot_sirius.run_lock import run_lock
 
@@ -71,6 +72,7 @@ def banner(cfg: RoundsConfig) -> str:
         *([deployment] if deployment else []),
         f"  policy {cfg.policy.type}, {budget_text(cfg)} per policy, "
         f"{cfg.eval.n_episodes} evaluation trials per policy",
+        plateau_text(cfg),
         f"  output {cfg.output_dir} (rerun the same command to resume)",
         f"  expected run time: about {cfg.estimated_minutes():.0f} min "
         + ("on a 2-core CPU" if cfg.robot is None else "(robot episodes in real time, training at --pace)"),
