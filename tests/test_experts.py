@@ -134,6 +134,25 @@ def test_nut_assembly_expert_recovers_from_an_arm_locked_straight():
     assert success and not expert.outstretched(env) and expert.recoveries == 1
 
 
+def test_an_arm_left_with_the_wrist_against_its_stop_goes_home_in_joint_space_and_finishes():
+    # A policy tipped the gripper back until the wrist flexion joint hit its stop. A move to the home
+    # pose (not along the joints) keeps that joint pinned and never gets home from here.
+    env, expert = nut_assembly_episode()
+    for _ in range(40):
+        env.step(np.array([0, 0, 0, 0, -1, 0, -1], dtype=np.float32))
+    assert expert.pinned(env)
+    expert.recover(env)
+    frames = 0
+    while expert.recovering:
+        env.step(expert.act(env))
+        frames += 1
+    robot, recovery = env.unwrapped.sim_env.robots[0], expert.config.recovery
+    angles = env.unwrapped.sim_env.sim.data.qpos[robot._ref_joint_pos_indexes]
+    assert frames < recovery.home_frames and not expert.pinned(env)
+    assert np.abs(np.asarray(robot.init_qpos) - angles).max() < 2 * recovery.posture_tolerance
+    assert finishes(env, expert)
+
+
 def test_a_badly_held_nut_over_the_peg_is_set_down_clear_of_it():
     env, expert = nut_assembly_episode()
     while expert.stage(env) < 2:  # carried over the peg

@@ -251,6 +251,21 @@ def test_an_expert_left_with_a_locked_arm_recovers(nut):
     assert frames[-1]["success"] and trace.horizon_holder is None
 
 
+def test_an_arm_left_with_the_wrist_against_its_stop_is_taken_home_first(nut):
+    # The robot tips the gripper back until the wrist flexion joint is against its stop, then idles;
+    # the operator, stepping in when nothing moves, first takes the arm home along its joints.
+    def pin_then_idle(env, frame):
+        tipping = np.array([0, 0, 0, 0, -1, 0, -1], dtype=np.float32)
+        return tipping if frame < 40 else np.array([0, 0, 0, 0, 0, 0, -1], dtype=np.float32)
+
+    op = operator(nut, overreach_margin=-1.0, no_progress_frames=60)  # not before the joint is pinned
+    frames = run_team(nut, op, pin_then_idle, seed=0)
+    trace = op.trace()
+    takeover, recovery = trace.takeovers[0], trace.recoveries[0]
+    assert recovery.reason == "pinned" and recovery.frame == takeover.frame
+    assert frames[-1]["success"] and trace.horizon_holder is None
+
+
 def test_a_badly_held_nut_is_taken_over_grasped_again_and_handed_back():
     # 500 frames: at 400 the regrasp ends with too little time left to hand back (a keep)
     nut = RobosuiteEnv(task="NutAssemblySquare", horizon=500, terminate_on_success=False)

@@ -53,21 +53,28 @@ class ControlConfig:
     keep_heading: float = 0.3
     # radians: the most heading change one servo command asks for (a half turn has no direction).
     max_turn: float = np.pi / 2
+    # radians: an arm joint this close to one of its limits is against its stop (``pinned``).
+    stop_margin: float = 0.05
 
 
 @dataclass
 class RecoveryConfig:
     """How an expert that is stuck backs off and tries again (``ScriptedExpert.recover``).
 
-    It goes *home*: back to the arm's start pose above the table, gripper pointing down at heading 0,
-    which also brings the joints back to their start posture (the controller's null space pulls them
-    there); from there any part of the task is in easy reach, so a jam in an odd posture (a wrist
-    wound against a limit, a forearm rolled over) does not recur. An arm stretched nearly straight (a
-    policy pushed it to the edge of its reach) cannot go home directly: its elbow is singular there,
-    and which move bends it depends on the posture. So an arm within ``unfold_margin`` of straight
-    (or one that the way home stretches that far) first tries short moves in turn, commanding no
-    rotation (an orientation the arm cannot reach blocks the translation too), until the elbow is
-    ``unfold_margin`` from straight.
+    It goes *home*: back to the arm's start posture, gripper pointing down above the table at heading 0,
+    from where any part of the task is in easy reach, so a jam in an odd posture (a wrist wound
+    against a limit, a forearm rolled over) does not recur. The way home is a straight line in joint
+    space (``posture_move``), not in the gripper's pose: a policy can leave a joint against its stop,
+    and a move to the home pose may then need that joint to go further (the arm sways in place, seed
+    1048 of docs/benchmarks.md), while every step along the joint-space line moves each joint towards
+    its start angle, which lies inside its limits. After a jam with a joint against its stop the same
+    heading is tried again (the posture was at fault); after any other jam, another.
+
+    An arm stretched nearly straight (a policy pushed it to the edge of its reach) cannot go home
+    directly: its elbow is singular there, and which move bends it depends on the posture. So an arm
+    within ``unfold_margin`` of straight (or one that the way home stretches that far) first tries short
+    moves in turn, commanding no rotation (an orientation the arm cannot reach blocks the translation
+    too), until the elbow is ``unfold_margin`` from straight.
 
     Before that, an expert jammed while it carries an object (``lift_recovers``: say, a nut caught on
     the rim of the peg) first does what a person would: it lifts straight up by ``lift_height``, keeping
@@ -75,11 +82,10 @@ class RecoveryConfig:
     the same episode sends it home (``max_lifts``).
     """
 
-    # Home, in metres from the robot's base (the start pose of the end effector, about).
-    home: tuple[float, float, float] = (0.46, 0.0, 0.09)
     home_frames: int = 60  # most control steps the move home lasts
-    tolerance: float = 0.01  # metres: distance from home at which the move home ends early
-    heading_tolerance: float = 0.05  # radians: ... with the heading this close to 0
+    posture_step: float = 0.5  # radians: the largest joint step asked for per control step on the way
+    posture_tolerance: float = 0.1  # radians: every joint this close to its start angle ends the move
+    tolerance: float = 0.01  # metres: distance from the lift's goal at which the lift ends early
     # Radians between the elbow and its straight limit under which the arm counts as stretched (the
     # expert's own motions keep more than 0.35) ...
     straight_margin: float = 0.18
@@ -212,7 +218,17 @@ class ScriptedExpert(abc.ABC):
             self._back_off_plan = (self._unfold_plan() if stretched else []) + ["home"] * recovery.home_frames
             self._unfolded = stretched
         self._closed_for = 0
-        self._avoid_heading, self._heading = self._heading, None
+        # A jam with a joint against its stop is the posture's doing, which the move home undoes: the
+        # same heading is tried again. Otherwise the heading it jammed on is tried last.
+        self._avoid_heading = None if self.pinned(env) else self._heading
+        self._heading = None
+
+    def pinned(self, env: RobosuiteEnv) -> bool:
+        """Some arm joint is within ``stop_margin`` of one of its limits."""
+        sim, robot = env.sim_env.sim, env.sim_env.robots[0]
+        angles = sim.data.qpos[robot._ref_joint_pos_indexes]
+        low, high = sim.model.jnt_range[robot._ref_joint_indexes].T
+        return bool(np.min(np.minimum(angles - low, high - angles)) < self.config.control.stop_margin)
 
     def _unfold_plan(self) -> list[str]:
         recovery = self.config.recovery
@@ -246,13 +262,7 @@ class ScriptedExpert(abc.ABC):
             action[3:6] = 0.0  # straight up: turning comes with the next try
             return action
         if move == "home":
-            home = base + np.array(recovery.home)
-            if (
-                np.linalg.norm(home - eef) < recovery.tolerance
-                and abs(self.eef_yaw(env)) < recovery.heading_tolerance
-            ):
-                plan.clear()
-            return self.servo(env, home, 0.0, gripper)
+            return self.posture_move(env, gripper)
         inward = np.zeros(3)
         inward[:2] = base[:2] - eef[:2]
         inward /= max(float(np.linalg.norm(inward)), 1e-6)
@@ -260,6 +270,26 @@ class ScriptedExpert(abc.ABC):
         direction = {"in": inward, "up_out": up - inward, "up": up, "down": -up}[move]
         action = np.zeros(ACTION_DIM)
         action[:3] = direction / np.linalg.norm(direction)
+        action[6] = gripper
+        return action
+
+    def posture_move(self, env: RobosuiteEnv, gripper: float) -> np.ndarray:
+        """One step of the way home in joint space: the end-effector motion ``J dq`` of a joint step
+        ``dq`` along the straight line to the arm's start posture, which lies inside the joints' limits
+        all the way (they bound a box), so no joint is pushed against its stop on the way; ends the
+        recovery's plan once every joint is within ``posture_tolerance`` of home."""
+        recovery = self.config.recovery
+        sim, robot = env.sim_env.sim, env.sim_env.robots[0]
+        to_home = np.asarray(robot.init_qpos) - sim.data.qpos[robot._ref_joint_pos_indexes]
+        if np.abs(to_home).max() < recovery.posture_tolerance:
+            self._back_off_plan.clear()
+        step = to_home * min(1.0, recovery.posture_step / max(float(np.abs(to_home).max()), 1e-9))
+        site = sim.model.site_id2name(robot.eef_site_id["right"])
+        columns = robot._ref_joint_vel_indexes
+        action = np.zeros(ACTION_DIM)
+        action[:3] = sim.data.get_site_jacp(site).reshape(3, -1)[:, columns] @ step / OSC_POS_SCALE
+        action[3:6] = sim.data.get_site_jacr(site).reshape(3, -1)[:, columns] @ step / OSC_ROT_SCALE
+        action[:6] /= max(1.0, float(np.abs(action[:6]).max()))
         action[6] = gripper
         return action
 

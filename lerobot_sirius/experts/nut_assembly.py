@@ -35,7 +35,8 @@ class NutGeometry:
     # Handle headings (world yaw) allowed over the peg: towards the robot or sideways, never away.
     handle_headings: tuple[float, ...] = (np.pi / 2, np.pi, -np.pi / 2)
     # The one of them that needs the least reach (handle towards the robot): preferred once the expert
-    # had to recover, since a sideways handle puts the gripper at the edge of the arm's reach.
+    # had to recover with the nut in hand, since a sideways handle puts the gripper at the edge of the
+    # arm's reach.
     reach_heading: float = np.pi
     retreat_height: float = 0.1  # how far the open gripper rises after releasing the nut
     # Largest roll and pitch actions while carrying: a gripper a policy left tilted is levelled
@@ -103,6 +104,17 @@ class NutAssemblySquareExpert(ScriptedExpert):
         super().reset(seed)
         self._regrasp = False
         self.regrasps = 0
+        self.carry_recoveries = 0
+
+    def recover(self, env: RobosuiteEnv) -> None:
+        """As the base class; a recovery with the nut in hand also makes the carry prefer the handle
+        towards the robot (``reach_heading``) from then on. Without the nut, the grasp heading is tried
+        again: its only other heading is the same grasp half a turn away, a long turn for nothing."""
+        held = self.holding(env.unwrapped)
+        self.carry_recoveries += int(held)
+        super().recover(env)
+        if not held:
+            self._avoid_heading = None
 
     def tilt(self, nut_rot: np.ndarray) -> float:
         """Radians between the nut's axis and the vertical."""
@@ -203,12 +215,13 @@ class NutAssemblySquareExpert(ScriptedExpert):
         eef_yaw = self.eef_yaw(env)
         # Any quarter turn fits the square peg; the handle must not point away from the robot (out of
         # reach); of the rest, prefer a short turn that leaves the wrist near its neutral heading, and
-        # never one that would wind the wrist against its joint limit. After a recovery or a regrasp,
-        # the handle towards the robot comes first (a sideways handle can leave the peg just out of reach).
+        # never one that would wind the wrist against its joint limit. After a recovery with the nut in
+        # hand or a regrasp, the handle towards the robot comes first (a sideways handle can leave the
+        # peg just out of reach).
         turns = {nearest_equivalent(h, nut_yaw, 2 * np.pi) - nut_yaw: h for h in geometry.handle_headings}
 
         def cost(turn: float) -> float:
-            replanned = self.recoveries or self.regrasps
+            replanned = self.carry_recoveries or self.regrasps
             detour = 2 * np.pi if replanned and turns[turn] != geometry.reach_heading else 0.0
             return abs(turn) + abs(eef_yaw + turn) + detour
 

@@ -29,7 +29,9 @@ and the clock:
 * *Stuck*: while in control, if its own expert makes no progress for ``stuck_frames`` frames while
   the arm hardly moves (jammed: a pose it cannot reach), or for ``stuck_loop_frames`` however it
   moves (a grasp that keeps missing), or finds the arm outstretched where the task does not need
-  it (left so by the robot), the expert recovers (unfolds the arm, goes home) and tries again.
+  it (left so by the robot), the expert recovers (unfolds the arm, goes home) and tries again. An
+  arm the robot left with a joint against its stop (``pinned``) is taken home first, the way a
+  person frees a contorted arm before going on (outside the moves that need the arm's full reach).
 
 * *Attention*: with ``attention=on_request`` it watches only the frames of a help request from the
   robot's risk predictor (``on_help_request``), the ``attention_frames`` after its last one, and the
@@ -383,6 +385,9 @@ class SimulatedOperator(GatedTeleoperator):
         watch.poses.clear()
         watch.takeovers.append(watch.frame)
         self._log(TAKEOVER, self.reason or "trouble", stage, bottleneck=bottleneck, hold=hold)
+        env = self.env
+        if expert.pinned(env) and not (expert.outstretched(env) or expert.needs_reach(env)):
+            self._start_recovery(stage, "pinned")  # first free the arm the robot left against a stop
 
     def _maybe_recover(self, stage: int) -> None:
         watch, config = self.watch, self.config
