@@ -235,7 +235,7 @@ def plot(results: dict[str, dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-def measured_settings(results: dict[str, dict], summary: dict, demos: Path) -> dict:
+def plateau_file(results: dict[str, dict], summary: dict, demos: Path) -> dict:
     """Each setting's plateau, in the form ``lerobot_sirius/rounds/plateau.py`` reads for the banner."""
     quick = parse_rounds([f"--config_path={QUICKSTART}"])
     frames = json.loads((demos / "meta" / "info.json").read_text())["total_frames"]
@@ -314,7 +314,7 @@ def main() -> None:
         plot(results, args.plot)
     if args.plateaus and summary:
         demos = RunLayout(quick.output_dir).round_dataset(0)
-        args.plateaus.write_text(json.dumps(measured_settings(results, summary, demos), indent=2) + "\n")
+        args.plateaus.write_text(json.dumps(plateau_file(results, summary, demos), indent=2) + "\n")
 
 
 if __name__ == "__main__":

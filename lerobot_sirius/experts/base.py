@@ -187,12 +187,18 @@ class ScriptedExpert(abc.ABC):
         """Deliberately undoing progress (a recovery, setting an object down to grasp it again)."""
         return self.recovering or self.phase in self.alarm_phases
 
+    @staticmethod
+    def joints(env: RobosuiteEnv) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The arm's joint angles and their lower and upper limits (radians)."""
+        sim, robot = env.sim_env.sim, env.sim_env.robots[0]
+        low, high = sim.model.jnt_range[robot._ref_joint_indexes].T
+        return np.array(sim.data.qpos[robot._ref_joint_pos_indexes]), low, high
+
     def elbow_margin(self, env: RobosuiteEnv) -> float:
         """Radians the elbow can still straighten before its limit (small: the arm is outstretched)."""
-        sim, robot = env.sim_env.sim, env.sim_env.robots[0]
+        angles, _, high = self.joints(env)
         joint = self.config.recovery.elbow_joint
-        angle = float(sim.data.qpos[robot._ref_joint_pos_indexes[joint]])
-        return float(sim.model.jnt_range[robot._ref_joint_indexes[joint]][1]) - angle
+        return float(high[joint] - angles[joint])
 
     def outstretched(self, env: RobosuiteEnv) -> bool:
         """The arm is stretched nearly straight, where it jams (see ``RecoveryConfig``)."""
@@ -218,16 +224,17 @@ class ScriptedExpert(abc.ABC):
             self._back_off_plan = (self._unfold_plan() if stretched else []) + ["home"] * recovery.home_frames
             self._unfolded = stretched
         self._closed_for = 0
-        # A jam with a joint against its stop is the posture's doing, which the move home undoes: the
-        # same heading is tried again. Otherwise the heading it jammed on is tried last.
-        self._avoid_heading = None if self.pinned(env) else self._heading
+        self._avoid_heading = self._heading if self.another_heading_helps(env) else None
         self._heading = None
+
+    def another_heading_helps(self, env: RobosuiteEnv) -> bool:
+        """Whether the next try should avoid the heading the expert jammed on. Not after a jam with a
+        joint against its stop: the posture was at fault, and the move home undoes it."""
+        return not self.pinned(env)
 
     def pinned(self, env: RobosuiteEnv) -> bool:
         """Some arm joint is within ``stop_margin`` of one of its limits."""
-        sim, robot = env.sim_env.sim, env.sim_env.robots[0]
-        angles = sim.data.qpos[robot._ref_joint_pos_indexes]
-        low, high = sim.model.jnt_range[robot._ref_joint_indexes].T
+        angles, low, high = self.joints(env)
         return bool(np.min(np.minimum(angles - low, high - angles)) < self.config.control.stop_margin)
 
     def _unfold_plan(self) -> list[str]:
@@ -280,7 +287,7 @@ class ScriptedExpert(abc.ABC):
         recovery's plan once every joint is within ``posture_tolerance`` of home."""
         recovery = self.config.recovery
         sim, robot = env.sim_env.sim, env.sim_env.robots[0]
-        to_home = np.asarray(robot.init_qpos) - sim.data.qpos[robot._ref_joint_pos_indexes]
+        to_home = np.asarray(robot.init_qpos) - self.joints(env)[0]
         if np.abs(to_home).max() < recovery.posture_tolerance:
             self._back_off_plan.clear()
         step = to_home * min(1.0, recovery.posture_step / max(float(np.abs(to_home).max()), 1e-9))
@@ -345,10 +352,8 @@ class ScriptedExpert(abc.ABC):
     def wrist_after(self, env: RobosuiteEnv, turn: float) -> tuple[float, float, float]:
         """The last arm joint's angle after turning the heading by ``turn`` (it turns against the
         heading), and that joint's limits."""
-        sim, robot = env.sim_env.sim, env.sim_env.robots[0]
-        angle = float(sim.data.qpos[robot._ref_joint_pos_indexes[-1]])
-        low, high = sim.model.jnt_range[robot._ref_joint_indexes[-1]]
-        return angle - turn, float(low), float(high)
+        angles, low, high = self.joints(env)
+        return float(angles[-1]) - turn, float(low[-1]), float(high[-1])
 
     def choose_turn(self, env: RobosuiteEnv, turns: list[float], cost=abs) -> float:
         """The cheapest (``cost``) of the heading changes ``turns`` that leaves the wrist inside its

@@ -108,13 +108,14 @@ class NutAssemblySquareExpert(ScriptedExpert):
 
     def recover(self, env: RobosuiteEnv) -> None:
         """As the base class; a recovery with the nut in hand also makes the carry prefer the handle
-        towards the robot (``reach_heading``) from then on. Without the nut, the grasp heading is tried
-        again: its only other heading is the same grasp half a turn away, a long turn for nothing."""
-        held = self.holding(env.unwrapped)
-        self.carry_recoveries += int(held)
+        towards the robot (``reach_heading``) from then on."""
+        self.carry_recoveries += int(self.holding(env.unwrapped))
         super().recover(env)
-        if not held:
-            self._avoid_heading = None
+
+    def another_heading_helps(self, env: RobosuiteEnv) -> bool:
+        """Only with the nut in hand (another quarter turn over the peg): without it, the grasp's only
+        other heading is the same grasp half a turn away, a long turn for nothing."""
+        return self.holding(env) and super().another_heading_helps(env)
 
     def tilt(self, nut_rot: np.ndarray) -> float:
         """Radians between the nut's axis and the vertical."""
