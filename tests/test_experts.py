@@ -153,17 +153,24 @@ def test_an_arm_left_with_the_wrist_against_its_stop_goes_home_in_joint_space_an
     assert finishes(env, expert)
 
 
-def test_a_badly_held_nut_over_the_peg_is_set_down_clear_of_it():
+def test_a_badly_held_nut_over_the_peg_is_set_down_clear_of_it_and_within_reach():
     env, expert = nut_assembly_episode()
-    while expert.stage(env) < 2:  # carried over the peg
+    while expert.stage(env) < 2:  # carried over the peg, at the far end of the arm's reach
         env.step(expert.act(env))
     geometry = expert.config.geometry
     twist, geometry.regrasp_twist = geometry.regrasp_twist, 0.0  # from here the grasp counts as bad
     while expert.phase != "let_go":
         env.step(expert.act(env))
+    let_go = env.raw_obs["SquareNut_pos"][:2].copy()
     peg = env.sim_env.sim.data.body_xpos[env.sim_env.peg1_body_id]
-    assert np.linalg.norm(env.raw_obs["SquareNut_pos"][:2] - peg[:2]) >= geometry.set_down_clearance - 0.01
+    root = env.sim_env.robots[0].robot_model.root_body
+    base = env.sim_env.sim.data.body_xpos[env.sim_env.sim.model.body_name2id(root)]
+    assert np.linalg.norm(let_go - peg[:2]) >= geometry.set_down_clearance - 0.01
+    assert np.linalg.norm(let_go - base[:2]) <= geometry.set_down_reach + 0.01
     geometry.regrasp_twist = twist
+    while expert.phase == "let_go":
+        env.step(expert.act(env))
+    assert np.linalg.norm(env.raw_obs["SquareNut_pos"][:2] - let_go) < 0.02  # lies where it was let go
     success = finishes(env, expert)
     assert success and expert.regrasps == 1
 

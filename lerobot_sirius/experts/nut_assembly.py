@@ -17,6 +17,8 @@ from lerobot_sirius.experts.base import (
     yaw_of,
 )
 
+TABLE_GEOM = "table_collision"  # robosuite's name for the table top's collision geom
+
 
 @dataclass
 class NutGeometry:
@@ -54,8 +56,12 @@ class NutGeometry:
     rest_clearance: float = 0.015  # metres above its resting height at which a nut counts as set down
     # A nut is set down at least this far (metres, centre to peg axis) from the peg, moved towards the
     # robot first if need be: lowered next to the peg it lands tilted on the peg's foot, out of reach
-    # of a clean grasp, and at the far side the arm is near the end of its reach.
+    # of a clean grasp ...
     set_down_clearance: float = 0.1
+    # ... and no farther than this (metres, horizontally) from the robot's base: the handle may point
+    # away from the robot, and a grasp far out leaves the arm stretched, the elbow near its stop, for
+    # the carry. The nut starts 0.46-0.50 from the base (seeds 0-19); the peg stands 0.80 away.
+    set_down_reach: float = 0.6
     half_thickness: float = 0.01  # the nut's centre above the table when it lies flat
 
 
@@ -129,17 +135,21 @@ class NutAssemblySquareExpert(ScriptedExpert):
         return self.tilt(nut_rot) > scale * geometry.regrasp_tilt or twist > scale * geometry.regrasp_twist
 
     def _set_down(self, env: RobosuiteEnv, grasped: bool) -> np.ndarray:
-        """Lower a badly held nut onto the table, open, rise to the approach height; then grasp anew."""
+        """Lower a badly held nut onto the table, open, rise to the approach height; then grasp anew.
+        The gripper does not turn while lowering and turns only gently while it lets go."""
         geometry: NutGeometry = self.config.geometry
         eef = env.raw_obs["robot0_eef_pos"]
         nut_z = float(env.raw_obs["SquareNut_pos"][2])
         rest_z = env.sim_env.table_offset[2] + geometry.half_thickness
-        # Down until the nut rests, or the fingers are that low (a tilted nut touches down higher).
-        lowered = min(nut_z, float(eef[2])) <= rest_z + geometry.rest_clearance
+        # Down until the nut rests, the fingers are that low, or the nut or the gripper touches the
+        # table at all: a nut held tilted by its handle stands on its far edge with its centre and the
+        # fingers higher, and a gripper tipped over meets the table with its hand first.
+        low = min(nut_z, float(eef[2])) <= rest_z + geometry.rest_clearance
+        lowered = low or self._touches_table(env)
         if self.phase != "let_go" and grasped and not lowered:
             self.phase = "set_down"
             target = eef - np.array([0.0, 0.0, nut_z - rest_z])
-            shift = self._clear_of_peg(env)
+            shift = self._set_down_shift(env)
             if shift is not None:  # over to a clear spot first, at the height it is carried
                 target = eef + shift
             action = self.servo(env, target, self.eef_yaw(env), GRIPPER_CLOSE)
@@ -150,22 +160,32 @@ class NutAssemblySquareExpert(ScriptedExpert):
         if eef[2] > handle_z + self.style.hover_height / 2 and not self.grasped(env):
             self._regrasp = self._held = False
             self.regrasps += 1
-        return self.servo(
-            env, eef + np.array([0.0, 0.0, self.style.hover_height]), self.eef_yaw(env), GRIPPER_OPEN
-        )
+        rise = 0.0 if self.grasped(env) else self.style.hover_height  # open in place, then rise
+        action = self.servo(env, eef + np.array([0.0, 0.0, rise]), self.eef_yaw(env), GRIPPER_OPEN)
+        # Levelled gently: at full rate a tilted gripper flings the nut away as it opens, but a gripper
+        # left tipped over keeps the nut hooked in its open fingers.
+        action[3:6] = np.clip(action[3:6], -geometry.carry_tilt_rate, geometry.carry_tilt_rate)
+        return action
 
-    def _clear_of_peg(self, env: RobosuiteEnv) -> np.ndarray | None:
+    def _touches_table(self, env: RobosuiteEnv) -> bool:
+        """The nut or the gripper (hand or fingers) is in contact with the table top."""
+        sim_env = env.sim_env
+        grippers = sim_env.robots[0].gripper.values()  # robosuite keys a robot's grippers by arm
+        geoms = [*self._nut(env).contact_geoms, *(g for gripper in grippers for g in gripper.contact_geoms)]
+        return bool(sim_env.check_contact(geoms, TABLE_GEOM))
+
+    def _set_down_shift(self, env: RobosuiteEnv) -> np.ndarray | None:
         """The horizontal move, towards the robot's base, that takes the nut ``set_down_clearance`` from
-        the peg (None once it is that far)."""
-        nut = env.raw_obs["SquareNut_pos"]
-        peg = self._peg_pos(env)
-        gap = float(np.linalg.norm(nut[:2] - peg[:2]))
-        needed = self.config.geometry.set_down_clearance - gap
+        the peg and within ``set_down_reach`` of the base (None once it is there)."""
+        geometry: NutGeometry = self.config.geometry
+        nut = env.raw_obs["SquareNut_pos"][:2]
+        inward = self._base_pos(env)[:2] - nut
+        distance = max(float(np.linalg.norm(inward)), 1e-6)
+        gap = float(np.linalg.norm(nut - self._peg_pos(env)[:2]))
+        needed = max(geometry.set_down_clearance - gap, distance - geometry.set_down_reach)
         if needed <= self.config.control.deadband:
             return None
-        inward = self._base_pos(env)[:2] - nut[:2]
-        inward /= max(float(np.linalg.norm(inward)), 1e-6)
-        return np.array([*(inward * (needed + self.config.control.deadband)), 0.0])
+        return np.array([*(inward / distance * (needed + self.config.control.deadband)), 0.0])
 
     def _peg_pos(self, env: RobosuiteEnv) -> np.ndarray:
         sim_env = env.sim_env
@@ -217,13 +237,13 @@ class NutAssemblySquareExpert(ScriptedExpert):
         # Any quarter turn fits the square peg; the handle must not point away from the robot (out of
         # reach); of the rest, prefer a short turn that leaves the wrist near its neutral heading, and
         # never one that would wind the wrist against its joint limit. After a recovery with the nut in
-        # hand or a regrasp, the handle towards the robot comes first (a sideways handle can leave the
-        # peg just out of reach).
+        # hand, the handle towards the robot comes first (a sideways handle can leave the peg just out
+        # of reach). Not after a regrasp: the nut is set down within reach, and the turn to that heading
+        # from a fresh grasp can be two radians with the nut in hand.
         turns = {nearest_equivalent(h, nut_yaw, 2 * np.pi) - nut_yaw: h for h in geometry.handle_headings}
 
         def cost(turn: float) -> float:
-            replanned = self.carry_recoveries or self.regrasps
-            detour = 2 * np.pi if replanned and turns[turn] != geometry.reach_heading else 0.0
+            detour = 2 * np.pi if self.carry_recoveries and turns[turn] != geometry.reach_heading else 0.0
             return abs(turn) + abs(eef_yaw + turn) + detour
 
         yaw_error = self.choose_turn(env, list(turns), cost=cost)
@@ -232,7 +252,10 @@ class NutAssemblySquareExpert(ScriptedExpert):
         carry_z = self._carry_height(env)
         above = nut[2] > peg[2] + geometry.peg_height + geometry.min_clearance
         aligned = offset < geometry.insert_tolerance and abs(yaw_error) < geometry.yaw_tolerance
-        if (above and aligned) or (not above and offset < geometry.insert_abort):
+        # Lowering starts aligned; once started only a drift past insert_abort stops it (the servo
+        # re-centres on the way down), not one past the tolerance that started it.
+        lowering = (self.phase == "insert" or not above) and offset < geometry.insert_abort
+        if (above and aligned) or lowering:
             self.phase = "insert"
             goal = np.array([peg[0], peg[1], env.sim_env.table_offset[2] + geometry.insert_depth])
         else:
