@@ -1,3 +1,6 @@
+# UNDERTRAINED regime: every policy trains 4000 steps at batch 16 (64k windows), far below the
+# plateau of pi_1's learning curve (docs/benchmarks.md, "Learning curves"); kept as the first study
+# of docs/results.md. configs/study_cpu_converged.yaml is the study in the converged regime.
 # The study on this 2-core CPU (docs/study.md): NutAssemblySquare, low-dim, simulated operator, the
 # README quickstart's rounds run as the base, 3 seeds x 3 rounds for Sirius, IWR, BC-RNN and IQL, then
 # every ablation on seed 0 with fewer trials (the ablations were shrunk first, as the issue asks).

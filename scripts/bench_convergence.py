@@ -10,6 +10,11 @@ Each unit trains once to the largest grid point, saving a checkpoint at every gr
 evaluations are cached, so the script resumes where it stopped: rerun the same command. Training
 time per checkpoint is the sum of the train log's per-step update and data times (unaffected by a
 stop and resume; longer when something else shares the cores: docs/benchmarks.md gives the load).
+Curves trained side by side on shared cores cannot be compared by those times, so ``--timing-steps N``
+adds a timing pass: every setting trains ``N`` more steps alone, one after another, with the
+quickstart's torch threads (the first ``log_freq`` steps are warm-up and not counted), and the rule's
+minutes are then those seconds per step times the steps to the plateau. The pass records the load
+average around each timing; run it with nothing else on the machine (cached per setting).
 
 A setting has plateaued at ``n`` samples when, for every training seed of it, success at every
 larger grid point (2n, 4n, ... up to the largest) differs from success at ``n`` by less than the
@@ -32,12 +37,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 from scipy.stats import binomtest, norm
 from tqdm import tqdm
 
@@ -45,6 +52,7 @@ from lerobot_sirius.commands.rounds import parse_args as parse_rounds
 from lerobot_sirius.evaluation import evaluate, wilson_interval
 from lerobot_sirius.formatting import format_table
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
+from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.stages import ensure_demos, limit_threads
 from lerobot_sirius.training import TRAIN_LOG_NAME, TrainConfig, TrainDatasetConfig, train
@@ -52,6 +60,7 @@ from lerobot_sirius.training import TRAIN_LOG_NAME, TrainConfig, TrainDatasetCon
 REPO = Path(__file__).resolve().parents[1]
 QUICKSTART = REPO / "configs" / "quickstart.yaml"
 ALPHA, POWER = 0.05, 0.80
+TIMING_LOGS = 5  # the timing pass logs this many times; the first interval is warm-up
 
 
 @dataclass(frozen=True)
@@ -126,6 +135,36 @@ def train_unit(unit: Unit, args: argparse.Namespace, demos: Path) -> Path:
     return run
 
 
+def time_setting(unit: Unit, args: argparse.Namespace, demos: Path) -> dict:
+    """Seconds per training step of ``unit``'s setting, trained ``--timing-steps`` steps alone (cached)."""
+    cache = args.out / "timing" / f"{unit.setting}.json"
+    if cache.exists():
+        return json.loads(cache.read_text())
+    run = args.out / "timing" / unit.setting
+    shutil.rmtree(run, ignore_errors=True)
+    quick = parse_rounds([f"--config_path={QUICKSTART}"])
+    policy = BCRNNConfig(preset="cpu", rnn_hidden_dim=unit.width, optimizer_lr=quick.policy.optimizer_lr,
+                         device="cpu", push_to_hub=False)  # fmt: skip
+    warmup = args.timing_steps // TIMING_LOGS
+    shared_threads = torch.get_num_threads()
+    torch.set_num_threads(quick.torch_threads)
+    load_before = os.getloadavg()[0]
+    train(TrainConfig(
+        dataset=TrainDatasetConfig(root=demos), policy=policy, output_dir=run, steps=args.timing_steps,
+        batch_size=unit.batch, seed=quick.train.seed + 1, save_freq=args.timing_steps, log_freq=warmup,
+    ))  # fmt: skip
+    rows = [json.loads(line) for line in (run / TRAIN_LOG_NAME).read_text().splitlines()][1:]
+    timed = {
+        "step_s": float(np.mean([r["update_s"] + r["dataloading_s"] for r in rows])),
+        "steps_timed": args.timing_steps - warmup, "torch_threads": torch.get_num_threads(),
+        "load_before": load_before, "load_after": os.getloadavg()[0],
+    }  # fmt: skip
+    torch.set_num_threads(shared_threads)
+    shutil.rmtree(run)
+    cache.write_text(json.dumps(timed))
+    return timed
+
+
 def eval_cache(unit: Unit, samples: int, args: argparse.Namespace) -> Path:
     return args.out / "eval" / unit.name / f"{samples // unit.batch:06d}.json"
 
@@ -164,10 +203,12 @@ def plateau(curves: list[list[dict]], trials: int) -> dict | None:
     one to compare with)."""
     for i in range(len(curves[0]) - 1):
         if all(steady(c[i], c[j], trials) for c in curves for j in range(i + 1, len(c))):
+            timed = "timed_s" in curves[0][i]
             return {
                 "samples": curves[0][i]["samples"],
                 "success": float(np.mean([c[i]["success"] for c in curves])),
-                "train_min": float(np.mean([c[i]["train_s"] for c in curves])) / 60,
+                "train_min": float(np.mean([c[i]["timed_s" if timed else "train_s"] for c in curves])) / 60,
+                "minutes_from": "timing pass" if timed else "train logs",
             }
     return None
 
@@ -199,14 +240,37 @@ def summarise(results: dict[str, dict], args: argparse.Namespace) -> dict:
     return {"settings": settings, "chosen": choose(settings, args)}
 
 
+def timings(results: dict[str, dict], args: argparse.Namespace, quick: RoundsConfig) -> dict[str, dict]:
+    """The timing pass over every setting with a curve (also under ``--only-report``, which trains and
+    evaluates no curve: the pass can then run alone once the curves are done)."""
+    units = {Unit(**e["unit"]).setting: Unit(**e["unit"]) for e in results.values()}
+    timing = {}
+    for setting, unit in sorted(units.items()) if args.timing_steps else []:
+        layout = RunLayout(quick.output_dir)
+        ensure_demos(quick, layout)
+        timing[setting] = time_setting(unit, args, layout.round_dataset(0))
+        tqdm.write(f"{setting}: {timing[setting]['step_s']:.4f} s per step")
+    return timing
+
+
+def add_timing(results: dict[str, dict], timing: dict[str, dict]) -> None:
+    """Each point's training seconds at its setting's timed seconds per step (the rule's minutes)."""
+    for entry in results.values():
+        timed = timing.get(Unit(**entry["unit"]).setting)
+        for p in entry["points"] if timed else []:
+            p["timed_s"] = p["steps"] * timed["step_s"]
+
+
 def table(results: dict[str, dict]) -> str:
     rows = []
     for name, entry in results.items():
         for p in entry["points"]:
             low, high = p["ci95"]
-            rows.append([name, f"{p['samples'] // 1000}k", str(p["steps"]), f"{p['train_s'] / 60:.1f}",
+            timed = f"{p['timed_s'] / 60:.1f}" if "timed_s" in p else "-"
+            rows.append([name, f"{p['samples'] // 1000}k", str(p["steps"]), f"{p['train_s'] / 60:.1f}", timed,
                          f"{p['success']:.2f}", f"{low:.2f}-{high:.2f}"])  # fmt: skip
-    return format_table(["unit", "samples", "steps", "train min", "success", "95% CI"], rows)
+    headers = ["unit", "samples", "steps", "logged min", "timed min", "success", "95% CI"]
+    return format_table(headers, rows)
 
 
 def plot(results: dict[str, dict], path: Path) -> None:
@@ -220,13 +284,14 @@ def plot(results: dict[str, dict], path: Path) -> None:
         points = entry["points"]
         success = np.array([p["success"] for p in points])
         errors = np.abs(np.array([p["ci95"] for p in points]).T - success)
-        for ax, key, scale in ((axes[0], "samples", 1.0), (axes[1], "train_s", 60.0)):
+        minutes = "timed_s" if "timed_s" in points[0] else "train_s"
+        for ax, key, scale in ((axes[0], "samples", 1.0), (axes[1], minutes, 60.0)):
             x = np.array([p[key] for p in points]) / scale
             ax.errorbar(x, success, yerr=errors, marker="o", capsize=2, label=name, alpha=0.8)
     axes[0].set_xscale("log")
     axes[0].set_xlabel("training windows seen (steps x batch)")
     axes[1].set_xscale("log")
-    axes[1].set_xlabel("training minutes (2-core CPU)")
+    axes[1].set_xlabel("training minutes (2-core CPU; the timing pass's where it ran)")
     axes[0].set_ylabel("success (50 seeded trials, 95 % Wilson CI)")
     axes[1].legend(fontsize=7, ncol=2)
     fig.suptitle("pi_1 on 30 NutAssemblySquare demos (low-dim), bc_rnn cpu preset by LSTM width and batch")
@@ -277,9 +342,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--torch-threads", type=int, default=None,
                         help="torch threads for training (default: the quickstart's)")  # fmt: skip
+    parser.add_argument("--timing-steps", type=int, default=0,
+                        help="time every setting alone for this many steps (0: minutes from the train logs)")
     parser.add_argument("--budget-min", type=float, default=10.0)
     parser.add_argument("--fallback-min", type=float, default=30.0)
-    parser.add_argument("--only-report", action="store_true", help="no training or evaluation")
+    parser.add_argument("--only-report", action="store_true",
+                        help="no training or evaluation of curves (the timing pass still runs)")  # fmt: skip
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--plot", type=Path, default=None)
     parser.add_argument("--plateaus", type=Path, default=None,
@@ -303,7 +371,9 @@ def main() -> None:
         results[unit.name] = {"unit": vars(unit), "points": points}
         curve = ", ".join(f"{p['samples'] // 1000}k {p['success']:.2f}" for p in points)
         tqdm.write(f"{unit.name}: {curve}")
-    summary = summarise(results, args) if results else {}
+    timing = timings(results, args, quick)
+    add_timing(results, timing)
+    summary = summarise(results, args) | {"timing": timing} if results else {}
     print(table(results))
     print(json.dumps(summary, indent=2))
     if args.json:
