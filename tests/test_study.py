@@ -19,6 +19,7 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from lerobot_sirius.cli import main
 from lerobot_sirius.commands.study import parse_args as parse_study_args
 from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.rounds.plateau import plateau_text
 from lerobot_sirius.statistics import (
     detectable_over_seeds,
     detectable_pooled,
@@ -291,6 +292,18 @@ def test_cpu_study_builds_every_stage_and_states_its_cost(capsys):
     measured = sum(json.loads(m.read_text())["wall_s"] for m in markers) / 3600 / 2
     assert code == 0 and "39 stages" in out and abs(hours - measured) <= 0.25 * measured, (hours, measured)
     assert "methods: 0.14 on 150 paired trials, 0.26 over 3 seeds" in out
+
+
+def test_the_converged_study_trains_pi_1_to_the_plateau_its_learning_curve_chose(capsys):
+    config = REPO / "configs" / "study_cpu_converged.yaml"
+    code = main(["study", f"--config_path={config}", "--output_dir=/nonexistent/x", "--dry_run"])
+    out = capsys.readouterr().out
+    assert code == 0 and "23 stages" in out and "classes_no_preintv" in out and "memory_base" not in out
+    cfg = parse_study_args([f"--config_path={config}", "--output_dir=/nonexistent/x"])
+    assert "pi_1 trains 512k windows, on the plateau of its setting (from 512k, 2 training seeds)" in (
+        plateau_text(cfg.base)
+    )
+    assert cfg.base.eval.checkpoints == "last_k" and cfg.base.eval.last_k == 3
 
 
 def test_the_committed_archive_names_no_absolute_checkpoint_path():
