@@ -113,6 +113,12 @@ def train_seconds(run: Path) -> dict[int, float]:
     return out
 
 
+def unit_policy(unit: Unit, quick: RoundsConfig) -> BCRNNConfig:
+    """The quickstart's ``bc_rnn`` policy at the unit's LSTM width."""
+    return BCRNNConfig(preset="cpu", rnn_hidden_dim=unit.width, optimizer_lr=quick.policy.optimizer_lr,
+                       device="cpu", push_to_hub=False)  # fmt: skip
+
+
 def train_unit(unit: Unit, args: argparse.Namespace, demos: Path) -> Path:
     """Train (or finish training) one unit, a checkpoint at every grid point; returns its folder."""
     run = args.out / "runs" / unit.name
@@ -121,12 +127,10 @@ def train_unit(unit: Unit, args: argparse.Namespace, demos: Path) -> Path:
         return run
     resume = (run / "checkpoints" / "last").is_dir()
     quick = parse_rounds([f"--config_path={QUICKSTART}"])
-    policy = BCRNNConfig(preset="cpu", rnn_hidden_dim=unit.width, optimizer_lr=quick.policy.optimizer_lr,
-                         device="cpu", push_to_hub=False)  # fmt: skip
     train(TrainConfig(
-        dataset=TrainDatasetConfig(root=demos), policy=None if resume else policy, output_dir=run,
-        steps=steps[-1], batch_size=unit.batch, seed=quick.train.seed + 1 + 1000 * unit.seed, resume=resume,
-        save_freq=steps[0], log_freq=steps[0],
+        dataset=TrainDatasetConfig(root=demos), policy=None if resume else unit_policy(unit, quick),
+        output_dir=run, steps=steps[-1], batch_size=unit.batch, seed=quick.train.seed + 1 + 1000 * unit.seed,
+        resume=resume, save_freq=steps[0], log_freq=steps[0],
     ))  # fmt: skip
     for checkpoint in (run / "checkpoints").iterdir():
         if checkpoint.name.isdigit() and int(checkpoint.name) not in steps:
@@ -143,14 +147,13 @@ def time_setting(unit: Unit, args: argparse.Namespace, demos: Path) -> dict:
     run = args.out / "timing" / unit.setting
     shutil.rmtree(run, ignore_errors=True)
     quick = parse_rounds([f"--config_path={QUICKSTART}"])
-    policy = BCRNNConfig(preset="cpu", rnn_hidden_dim=unit.width, optimizer_lr=quick.policy.optimizer_lr,
-                         device="cpu", push_to_hub=False)  # fmt: skip
     warmup = args.timing_steps // TIMING_LOGS
     shared_threads = torch.get_num_threads()
     torch.set_num_threads(quick.torch_threads)
     load_before = os.getloadavg()[0]
     train(TrainConfig(
-        dataset=TrainDatasetConfig(root=demos), policy=policy, output_dir=run, steps=args.timing_steps,
+        dataset=TrainDatasetConfig(root=demos), policy=unit_policy(unit, quick), output_dir=run,
+        steps=args.timing_steps,
         batch_size=unit.batch, seed=quick.train.seed + 1, save_freq=args.timing_steps, log_freq=warmup,
     ))  # fmt: skip
     rows = [json.loads(line) for line in (run / TRAIN_LOG_NAME).read_text().splitlines()][1:]
@@ -291,7 +294,7 @@ def plot(results: dict[str, dict], path: Path) -> None:
     axes[0].set_xscale("log")
     axes[0].set_xlabel("training windows seen (steps x batch)")
     axes[1].set_xscale("log")
-    axes[1].set_xlabel("training minutes (2-core CPU; the timing pass's where it ran)")
+    axes[1].set_xlabel("training minutes (2-core CPU; from the timing pass where it ran)")
     axes[0].set_ylabel("success (50 seeded trials, 95 % Wilson CI)")
     axes[1].legend(fontsize=7, ncol=2)
     fig.suptitle("pi_1 on 30 NutAssemblySquare demos (low-dim), bc_rnn cpu preset by LSTM width and batch")

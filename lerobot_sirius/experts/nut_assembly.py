@@ -157,10 +157,11 @@ class NutAssemblySquareExpert(ScriptedExpert):
             return action
         self.phase = "let_go"
         handle_z = float(self._handle_pos(env)[2])
-        if eef[2] > handle_z + self.style.hover_height / 2 and not self.grasped(env):
+        released = not self.grasped(env)
+        if eef[2] > handle_z + self.style.hover_height / 2 and released:
             self._regrasp = self._held = False
             self.regrasps += 1
-        rise = 0.0 if self.grasped(env) else self.style.hover_height  # open in place, then rise
+        rise = self.style.hover_height if released else 0.0  # open in place, then rise
         action = self.servo(env, eef + np.array([0.0, 0.0, rise]), self.eef_yaw(env), GRIPPER_OPEN)
         # Levelled gently: at full rate a tilted gripper flings the nut away as it opens, but a gripper
         # left tipped over keeps the nut hooked in its open fingers.
