@@ -23,8 +23,10 @@ output_dir: outputs/study/study_cpu_converged
 seeds: [0, 1, 2]
 methods: [sirius, iwr, bc, iql]
 jobs: 2
-# The ablations asked for beside the methods; --only=methods,memory,... runs others on the same runs.
-only: methods,p_intv,classes
+# The ablations asked for beside the methods, and modes_sampler: the plain Sirius weighting on the
+# same round-1 memory, which the P*(intv) and class-removal variants are compared with (their
+# reference); --only=methods,memory,... runs others on the same runs.
+only: methods,p_intv,classes,modes_sampler
 base:
   rounds: 3
   protocol: rounds

@@ -35,6 +35,12 @@ def _owner(path: Path) -> int | None:
     return None
 
 
+def locked_by(output_dir: str | Path) -> int | None:
+    """The pid of the live process that holds ``<output_dir>/.lock``, or None."""
+    owner = _owner(Path(output_dir) / LOCK_NAME)
+    return owner if owner is not None and owner != os.getpid() and _alive(owner) else None
+
+
 @contextlib.contextmanager
 def run_lock(output_dir: str | Path) -> Iterator[Path]:
     """Hold ``<output_dir>/.lock`` while the block runs; a one-line error if another run holds it."""
@@ -44,13 +50,13 @@ def run_lock(output_dir: str | Path) -> Iterator[Path]:
         try:
             fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
-            owner = _owner(path)
-            if owner is not None and owner != os.getpid() and _alive(owner):
+            owner = locked_by(output_dir)
+            if owner is not None:
                 raise SiriusDataError(
                     f"--output_dir={output_dir}: another run (pid {owner}) is using it; wait for it or "
                     "choose another folder"
                 ) from None
-            logging.info("%s: taking over the lock of pid %s, which is no longer running", path, owner)
+            logging.info("%s: taking over the lock of pid %s, which is no longer running", path, _owner(path))
             path.unlink(missing_ok=True)
             continue
         with os.fdopen(fd, "w") as f:

@@ -312,6 +312,8 @@ def test_the_console_is_banner_bars_a_line_per_stage_and_the_table(tmp_path):
 
 
 def test_a_budget_in_passes_over_the_memory_and_the_last_checkpoints_evaluated_on_the_same_trials(tmp_path):
+    """Each policy trains its passes over the memory; its last checkpoints are evaluated on the same
+    trials, and a stopped evaluation resumes from the checkpoints it had finished."""
     out = tmp_path / "run"
     flags = ["--rounds=1", "--train.epochs=2", "--train.max_steps=40", "--train.save_freq=6", "--rerun=false",
              "--eval.checkpoints=last_k", "--eval.last_k=3", "--eval.n_episodes=4"]  # fmt: skip
@@ -337,6 +339,18 @@ def test_a_budget_in_passes_over_the_memory_and_the_last_checkpoints_evaluated_o
     rows = json.loads(layout.results.read_text())["rounds"]
     assert [row["still_learning"] for row in rows] == [layout.info(f"eval_policy_{k:03d}")["still_learning"]
                                                         for k in (1, 2)]  # fmt: skip
+    # An evaluation stopped after two of its checkpoints redoes only the third: each checkpoint's
+    # trials are kept as soon as they end, and read back.
+    cached = sorted((out / "eval" / "policy_002").glob("*.json"))
+    assert len(cached) == 3
+    before = layout.info("eval_policy_002")
+    for path in (layout.marker("eval_policy_002"), layout.eval_result(2), cached[0]):
+        path.unlink()
+    stamps = {p: p.stat().st_mtime_ns for p in cached[1:]}
+    again = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert {p: p.stat().st_mtime_ns for p in cached[1:]} == stamps and cached[0].is_file()
+    assert layout.info("eval_policy_002") == before
 
 
 def test_rerun_of_a_finished_run_redoes_nothing(finished_run):

@@ -298,7 +298,8 @@ def test_the_converged_study_trains_pi_1_to_the_plateau_its_learning_curve_chose
     config = REPO / "configs" / "study_cpu_converged.yaml"
     code = main(["study", f"--config_path={config}", "--output_dir=/nonexistent/x", "--dry_run"])
     out = capsys.readouterr().out
-    assert code == 0 and "23 stages" in out and "classes_no_preintv" in out and "memory_base" not in out
+    assert code == 0 and "24 stages" in out and "classes_no_preintv" in out and "memory_base" not in out
+    assert "modes_sampler" in out and "modes_loss" not in out  # the ablations' reference, alone
     cfg = parse_study_args([f"--config_path={config}", "--output_dir=/nonexistent/x"])
     assert "pi_1 trains 512k windows, on the plateau of its setting (from 512k, 2 training seeds)" in (
         plateau_text(cfg.base)
@@ -349,7 +350,8 @@ def test_bad_flags_give_one_line(flag, message, capsys, tmp_path):
 
 def test_the_last_checkpoints_give_per_state_means_and_still_learning_flags_name_the_policies(tmp_path):
     """Under eval.checkpoints=last_k a state's outcome is its mean over the checkpoints (so the pooled
-    mean is the reported success), and the report names every policy flagged as still learning."""
+    mean is the reported success), and the report names every policy flagged as still learning, the
+    ablation variants' included."""
     runs = {}
     for seed, flags in ((0, [True, None]), (1, [False, False])):
         root = tmp_path / f"sirius_seed_{seed}"
@@ -362,11 +364,14 @@ def test_the_last_checkpoints_give_per_state_means_and_still_learning_flags_name
         expected = {s: sum((s + step) % 3 == 0 for step in (10, 20, 30)) / 3 for s in range(6)}
         assert outcomes == pytest.approx(expected)
         runs[seed] = RunResult(root.name, root, [{"still_learning": f} for f in flags], [outcomes])
-    flags = learning_flags({"sirius": runs})
-    assert flags["measured"] and flags["flagged"] == ["sirius_seed_0 pi_1"]
+    variants = {name: (None, {"final": {"still_learning": f}}) for name, f in (("a", True), ("b", False))}
+    flags = learning_flags({"sirius": runs}, variants)
+    assert flags["measured"] and flags["flagged"] == ["sirius_seed_0 pi_1", "a"]
     assert flags["stages"] == {"sirius_seed_0": [True, None], "sirius_seed_1": [False, False]}
-    assert "sirius_seed_0 pi_1." in learning_markdown(flags)[0]
-    unmeasured = learning_flags({"sirius": {0: RunResult("x", tmp_path, [{"still_learning": None}], [{}])}})
+    assert flags["variants"] == {"a": True, "b": False}
+    assert "sirius_seed_0 pi_1, a." in learning_markdown(flags)[0]
+    unflagged = {"sirius": {0: RunResult("x", tmp_path, [{"still_learning": None}], [{}])}}
+    unmeasured = learning_flags(unflagged, {})
     assert learning_markdown(unmeasured)[0].startswith("Still learning: not measured")
 
 
@@ -397,3 +402,70 @@ def test_the_committed_archive_belongs_to_its_config(tmp_path):
     config = REPO / "configs" / "study_cpu.yaml"
     cfg = parse_study_args([f"--config_path={config}", f"--output_dir={tmp_path}"])
     assert config_identity(cfg)[1] == sha
+
+
+def stop_when(proc: subprocess.Popen, ready, timeout: float = 600) -> None:
+    """SIGTERM ``proc`` (as a user stops a study) once ``ready()`` holds, and wait for it to end."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and proc.poll() is None and not ready():
+        time.sleep(0.1)
+    assert proc.poll() is None, "the study ended before it could be stopped"
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=120)
+
+
+def test_a_stage_stopped_in_one_sitting_resumes_in_the_next_from_the_archive(tmp_path):
+    """A sitting stopped in the middle of a method stage keeps, in the archive, what that stage had
+    done; the next sitting, in an empty output folder, resumes it there (its finished round and the
+    checkpoint its training had reached are not redone) and finishes it."""
+    archive, first, later = tmp_path / "archive", tmp_path / "first", tmp_path / "later"
+    flags = ["--only=sirius_seed_0", f"--archive={archive}", "--base.train.steps=600",
+             "--base.train.save_freq=100"]  # fmt: skip
+    log = open(tmp_path / "first.log", "w")  # noqa: SIM115 (closed below)
+    proc = subprocess.Popen([*study_command(first), *flags], stdout=log, stderr=subprocess.STDOUT, env=ENV)
+    run = first / "runs" / "sirius_seed_0"
+    stop_when(proc, lambda: (run / "policies" / "policy_002" / "checkpoints" / "last").is_dir())
+    log.close()
+    output = (tmp_path / "first.log").read_text()
+    assert proc.returncode == 143 and "kept 1 unfinished stage(s) to resume" in output, output[-3000:]
+    index = json.loads((archive / "archive.json").read_text())
+    assert set(index["stages"]) == {"warm_start_seed_0"} and set(index["partial"]) == {"sirius_seed_0"}
+    snapshot = archive / "partial" / "sirius_seed_0"
+    assert "record_round_001" in index["partial"]["sirius_seed_0"]["finished_inner_stages"]
+    # Of pi_1 its deployed checkpoint; of pi_2, still training, its last one with the optimizer state.
+    states = list(snapshot.rglob("training_state"))
+    assert states and all(p.parents[2].name == "policy_002" for p in states)
+    assert len(list((snapshot / "policies" / "policy_001" / "checkpoints").iterdir())) == 1
+    assert len(list((snapshot / "policies" / "policy_002" / "checkpoints").iterdir())) == 1
+    assert not (snapshot / "memory").exists() and not [p for p in snapshot.rglob("*") if p.is_symlink()]
+    recorded = (snapshot / "stages" / "record_round_001.json").read_text()
+    second = study(later, *flags)
+    assert second.returncode == 0, second.stdout[-2000:] + second.stderr[-2000:]
+    assert "resumed from where an earlier sitting stopped: sirius_seed_0" in second.stdout
+    resumed = later / "runs" / "sirius_seed_0"
+    marker = (resumed / "stages" / "record_round_001.json").read_text()
+    assert marker == recorded.replace(str(run), str(resumed))
+    assert json.loads((resumed / "stages" / "train_policy_002.json").read_text())["resumed"] is True
+    index = json.loads((archive / "archive.json").read_text())
+    assert "sirius_seed_0" in index["stages"] and "partial" not in index
+    assert not (archive / "partial").exists()
+
+
+def test_an_ablation_variant_trains_on_its_memory_budget_and_reports_its_last_checkpoints(tmp_path):
+    """Under a budget in passes over the memory and ``eval.checkpoints: last_k``, a variant trains as
+    many steps as a rounds run would on its data, and reports the mean of its last checkpoints with a
+    still-learning flag that the report names."""
+    out = tmp_path / "study"
+    flags = ["--only=classes_no_intv", "--base.train.epochs=1", "--base.eval.checkpoints=last_k",
+             "--base.eval.last_k=2"]  # fmt: skip
+    done = study(out, *flags)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    frames = len(read_labels(out / "runs" / "sirius_seed_0" / "memory" / "round_001"))
+    checkpoints = out / "variants" / "classes_no_intv" / "policy" / "checkpoints"
+    steps = sorted(int(p.name) for p in checkpoints.iterdir() if p.name.isdigit())
+    assert steps[-1] == math.ceil(frames / 8)  # one pass at batch 8 (study_tiny.yaml)
+    final = json.loads((out / "stages" / "classes_no_intv.json").read_text())["final"]
+    assert len(final["checkpoint_success"]) == 2 and final["still_learning"] in (True, False)
+    assert final["success_rate"] == pytest.approx(np.mean(final["checkpoint_success"]))
+    summary = json.loads((out / "study.json").read_text())
+    assert summary["still_learning"]["variants"] == {"classes_no_intv": final["still_learning"]}

@@ -16,7 +16,7 @@ from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.plugins import register_lerobot_robots
 from lerobot_sirius.ray_session import ray_session
 from lerobot_sirius.rounds.layout import RunLayout
-from lerobot_sirius.run_lock import run_lock
+from lerobot_sirius.run_lock import locked_by, run_lock
 from lerobot_sirius.study.archive import (
     archived,
     carried,
@@ -28,6 +28,7 @@ from lerobot_sirius.study.archive import (
 from lerobot_sirius.study.config import Launcher, StudyConfig
 from lerobot_sirius.study.jobs import check_stage, stage_minutes
 from lerobot_sirius.study.ordering import run_plan
+from lerobot_sirius.study.partial import restore_partial, save_partial, to_resume
 from lerobot_sirius.study.plan import Stage, build_plan
 from lerobot_sirius.study.ray_launcher import RayLauncher
 from lerobot_sirius.study.report import commit, config_identity, sensitivity, write_report
@@ -60,7 +61,12 @@ def at_once(cfg: StudyConfig) -> str:
 
 
 def banner(
-    cfg: StudyConfig, plan: list[Stage], todo: list[Stage], in_archive: set[str], restore: list[str]
+    cfg: StudyConfig,
+    plan: list[Stage],
+    todo: list[Stage],
+    in_archive: set[str],
+    restore: list[str],
+    resume: list[str],
 ) -> str:
     """What runs, where, for how long, and the smallest differences the design can detect."""
     part = cfg.only or "methods and every ablation"
@@ -71,6 +77,7 @@ def banner(
         f"  {len(plan)} stages, {at_once(cfg)}; output {cfg.output_dir} (rerun to resume)",
         *([f"  {len(kept)} of them archived in {cfg.archive} (not run again)"] if kept else []),
         *([f"  data restored from the archive: {', '.join(restore)}"] if restore else []),
+        *([f"  resumed from where an earlier sitting stopped: {', '.join(resume)}"] if resume else []),
         f"  expected run time of the {len(todo)} stages to run: about "
         f"{sum(stage_minutes(cfg, s) for s in todo) / cfg.jobs / 60:.1f} h at --base.pace",
         *(f"  {line}" for line in sensitivity(cfg)),
@@ -85,6 +92,17 @@ def run_stages(cfg: StudyConfig, todo: list[Stage]) -> str | None:
         return run_plan(cfg, todo, RayLauncher(cfg, ray))
 
 
+def archive_results(cfg: StudyConfig, digest: str, unfinished: bool) -> None:
+    """Add the finished stages to ``--archive`` and, with ``unfinished``, snapshot the unfinished ones
+    (only while no run uses the output folder)."""
+    added = export_stages(cfg, digest, commit())
+    print(f"archived {len(added)} stage(s) in {cfg.archive}" + (f": {', '.join(added)}" if added else ""))
+    if unfinished:
+        saved = save_partial(cfg, digest, commit())
+        if saved:
+            print(f"kept {len(saved)} unfinished stage(s) to resume in a later sitting: {', '.join(saved)}")
+
+
 def main(argv: list[str]) -> int:
     cfg = parse_args(argv)
     plan = build_plan(cfg)
@@ -93,13 +111,14 @@ def main(argv: list[str]) -> int:
     markers = RunLayout(cfg.output_dir)
     done = {s.name for s in plan if markers.done(s.name)}
     todo = stages_to_run(plan, done, in_archive, data)
-    restore = to_restore(todo, done, data)
-    print(banner(cfg, plan, todo, in_archive, restore), flush=True)
+    restore, resume = to_restore(todo, done, data), to_resume(cfg, digest, todo)
+    print(banner(cfg, plan, todo, in_archive, restore, resume), flush=True)
     if cfg.dry_run:
         for stage in plan:
             check_stage(cfg, stage)
             status = "" if stage in todo else " [done]" if stage.name in done else " [archived]"
             status += " [data restored]" if stage.name in restore else ""
+            status += " [resumed]" if stage.name in resume else ""
             hours = stage_minutes(cfg, stage) / 60
             print(f"  {stage.describe()} (about {hours:.1f} h at --base.pace){status}")
         return 0
@@ -107,10 +126,20 @@ def main(argv: list[str]) -> int:
     if not cfg.report_only:
         with run_lock(cfg.output_dir):
             restore_stages(cfg, digest, restore)
-            failures = run_stages(cfg, todo)
-    if cfg.archive is not None:
-        added = export_stages(cfg, digest, commit())
-        print(f"archived {len(added)} stage(s) in {cfg.archive}" + (f": {', '.join(added)}" if added else ""))
+            restore_partial(cfg, digest, resume)
+            try:
+                failures = run_stages(cfg, todo)
+            finally:  # also when stopped: what finished, and where the rest stopped, is kept
+                if cfg.archive is not None:
+                    archive_results(cfg, digest, unfinished=True)
+    elif cfg.archive is not None:
+        owner = locked_by(cfg.output_dir)
+        if owner is None:
+            with run_lock(cfg.output_dir):
+                archive_results(cfg, digest, unfinished=True)
+        else:
+            archive_results(cfg, digest, unfinished=False)
+            print(f"unfinished stages not kept: a run (pid {owner}) is using {cfg.output_dir}")
     report = write_report(cfg, " ".join(["lerobot-sirius study", *argv]))
     print(f"\nreport: {report}")
     if failures:

@@ -130,6 +130,11 @@ class RoundsTrainConfig:
         if self.max_steps is not None and self.max_steps < 1:
             raise SiriusDataError(f"--train.max_steps={self.max_steps} must be at least 1")
 
+    def estimated_steps(self) -> int:
+        """Steps the run-time estimates count per policy: ``max_steps`` for a budget in passes over the
+        memory (or ``steps`` without a cap), else ``steps``."""
+        return self.max_steps or self.steps if self.epochs else self.steps
+
     def budget(self, frames: int) -> int:
         """Training steps of a policy whose memory holds ``frames`` frames."""
         if self.epochs is None:
@@ -180,6 +185,10 @@ class RoundsEvalConfig:
         select = range(self.selection_seed, self.selection_seed + self.selection_episodes)
         if self.checkpoints == CheckpointChoice.ALL and set(report) & set(select):
             raise SiriusDataError("--eval.seed and --eval.selection_seed ranges overlap: pick disjoint seeds")
+
+    def evaluated_last(self) -> int | None:
+        """How many of a policy's last checkpoints its evaluation reads (None: every one of them)."""
+        return {CheckpointChoice.LAST: 1, CheckpointChoice.LAST_K: self.last_k}.get(self.checkpoints)
 
 
 @dataclass
@@ -332,9 +341,9 @@ class RoundsConfig:
         return round(self.dataset.episode_time_s * self.dataset.fps)
 
     def estimated_minutes(self) -> float:
-        """Rough run time: demos, deployment and evaluation episodes, training steps, all at ``pace``
-        (a budget in passes over the memory counts ``max_steps`` per policy, or ``steps`` without it)."""
-        steps = self.train.max_steps or self.train.steps if self.train.epochs else self.train.steps
+        """Rough run time: demos, deployment and evaluation episodes, training steps
+        (``train.estimated_steps``), all at ``pace``."""
+        steps = self.train.estimated_steps()
         horizon = self.episode_frames() * self.pace.episode_length_share
         deployed = self.deployment.num_episodes or self.deployment.max_episodes / 2
         recorded = 0 if self.data.from_dir else self.warm_start.num_demos + self.rounds * deployed

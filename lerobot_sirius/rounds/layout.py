@@ -90,6 +90,13 @@ class RunLayout:
     def eval_result(self, k: int) -> Path:
         return self.root / "eval" / f"policy_{k:03d}.json"
 
+    def checkpoint_eval(self, checkpoint: Path, n_episodes: int, seed: int) -> Path:
+        """One checkpoint's evaluation on ``n_episodes`` trials from ``seed``, kept as soon as it ends,
+        so that a stopped evaluation of several checkpoints redoes none that had finished."""
+        resolved = checkpoint.resolve()  # ``last`` names its step folder
+        policy, step = resolved.parents[2].name, resolved.parents[0].name
+        return self.root / "eval" / policy / f"{step}_{n_episodes}_from_{seed}.json"
+
     @property
     def results(self) -> Path:
         return self.root / "results.json"

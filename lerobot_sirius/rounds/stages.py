@@ -399,8 +399,7 @@ def select_checkpoints(cfg: RoundsConfig, layout: RunLayout, k: int) -> tuple[li
     if cfg.eval.checkpoints == CheckpointChoice.LAST_K:  # the last first: it is the one deployed
         return layout.checkpoints(k)[-cfg.eval.last_k :][::-1], []
     trials, seed = cfg.eval.selection_episodes, cfg.eval.selection_seed
-    scored = [checkpoint_result(layout, path, evaluate_policy(cfg, path, trials, seed))
-              for path in layout.checkpoints(k)]  # fmt: skip
+    scored = [evaluated_checkpoint(cfg, layout, path, trials, seed) for path in layout.checkpoints(k)]
     ranked = sorted(enumerate(scored), key=lambda item: (item[1]["success_rate"], item[0]), reverse=True)
     return [layout.resolve(entry["checkpoint"]) for _, entry in ranked[: cfg.eval.top_k]], scored
 
@@ -408,6 +407,19 @@ def select_checkpoints(cfg: RoundsConfig, layout: RunLayout, k: int) -> tuple[li
 def checkpoint_result(layout: RunLayout, path: Path, result: dict) -> dict:
     """One checkpoint's evaluation as the run's eval file keeps it: paths relative to the run."""
     return {**result, "checkpoint": layout.relative(path), "policy": layout.relative(path)}
+
+
+def evaluated_checkpoint(
+    cfg: RoundsConfig, layout: RunLayout, path: Path, n_episodes: int, seed: int
+) -> dict:
+    """``checkpoint_result`` of one checkpoint on the given trials, read back if it was evaluated before
+    (``RunLayout.checkpoint_eval``): the same seeded trials give the same outcomes, measured once."""
+    cache = layout.checkpoint_eval(path, n_episodes, seed)
+    if not cache.is_file():
+        result = checkpoint_result(layout, path, evaluate_policy(cfg, path, n_episodes, seed))
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(cache, json.dumps(result, indent=2))
+    return json.loads(cache.read_text())
 
 
 def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
@@ -420,10 +432,8 @@ def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:
         return
     with layout.running(stage):
         chosen, selection = select_checkpoints(cfg, layout, k)
-        reports = [
-            checkpoint_result(layout, path, evaluate_policy(cfg, path, cfg.eval.n_episodes, cfg.eval.seed))
-            for path in chosen
-        ]
+        trials, seed = cfg.eval.n_episodes, cfg.eval.seed
+        reports = [evaluated_checkpoint(cfg, layout, path, trials, seed) for path in chosen]
         best = reports[0]
         top_mean = float(np.mean([r["success_rate"] for r in reports]))
         result = {"protocol": cfg.eval.checkpoints, "selection": selection, "report": reports}

@@ -156,10 +156,12 @@ def _carry_run(stage: Stage, run: Path, target: Path) -> None:
 
 
 def relink_last_checkpoints(run: Path) -> None:
-    """LeRobot's ``last`` link of each restored policy, to its latest kept checkpoint (the archive holds
-    no links, which would not survive every checkout)."""
-    for checkpoints in (run / "policies").glob(f"*/{CHECKPOINTS_DIR}"):
-        update_last_checkpoint(max(p for p in checkpoints.iterdir() if p.name.isdigit()))
+    """LeRobot's ``last`` link of each restored policy (a rounds run's, or an ablation variant's), to its
+    latest kept checkpoint (the archive holds no links, which would not survive every checkout)."""
+    for checkpoints in [*run.glob(f"policies/*/{CHECKPOINTS_DIR}"), *run.glob(f"policy/{CHECKPOINTS_DIR}")]:
+        steps = [p for p in checkpoints.iterdir() if p.name.isdigit()]
+        if steps:
+            update_last_checkpoint(max(steps))
 
 
 def rebuild_memories(cfg: StudyConfig, stage: Stage, run: Path) -> None:

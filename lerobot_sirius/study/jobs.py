@@ -14,17 +14,18 @@ from pathlib import Path
 
 import numpy as np
 
-from lerobot_sirius.data.frames import EpisodeTable
+from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.memory import MemoryConfig, plan_memory
 from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.data.weighting import Scheme, WeightingConfig, compute_weights, relabel
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import local_repo_id
-from lerobot_sirius.rounds.config import Method, RoundsConfig
+from lerobot_sirius.rounds.config import CheckpointChoice, Method, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
 from lerobot_sirius.rounds.pipeline import run_rounds
-from lerobot_sirius.rounds.stages import evaluate_policy, limit_threads
+from lerobot_sirius.rounds.stages import evaluate_policy, last_k_summary, limit_threads
+from lerobot_sirius.statistics import mean_per_state
 from lerobot_sirius.study.config import Part, StudyConfig
 from lerobot_sirius.study.plan import Kind, Stage, StudyLayout, VariantData, method_name, warm_start_name
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
@@ -179,7 +180,8 @@ def evaluate_checkpoints(cfg: StudyConfig, run: RoundsConfig, folder: Path, path
 def train_variant(
     cfg: StudyConfig, stage: Stage, data: Path, weighting: WeightingConfig, memory: MemoryConfig, seed: int
 ) -> list[Path]:
-    """Train (or finish training) a variant's policy; returns its checkpoints in step order."""
+    """Train (or finish training) a variant's policy on the budget of the frames its memory keeps (as a
+    rounds run trains on its memory); returns its checkpoints in step order."""
     folder = StudyLayout(cfg.output_dir).variant(stage.name)
     inner, policy_run = RunLayout(folder), folder / "policy"
     start = time.perf_counter()
@@ -196,7 +198,7 @@ def train_variant(
                 weighting=weighting,
                 memory=memory,
                 output_dir=policy_run,
-                steps=cfg.base.train.steps,
+                steps=cfg.base.train.budget(len(kept_labels(data, weighting, memory))),
                 batch_size=cfg.base.train.batch_size,
                 num_workers=cfg.base.train.num_workers,
                 seed=seed,
@@ -211,11 +213,39 @@ def train_variant(
     return [p / "pretrained_model" for p in steps]
 
 
+def kept_labels(data: Path, weighting: WeightingConfig, memory: MemoryConfig) -> FrameLabels:
+    """The frame labels of the episodes the variant's memory keeps, as training sees them."""
+    labels = relabel(read_labels(data), weighting)
+    return labels.in_episodes(plan_memory(EpisodeTable.from_labels(labels), memory).kept)
+
+
 def trained_weights(data: Path, weighting: WeightingConfig, memory: MemoryConfig) -> dict:
     """P(c), P*(c) and w(c) over the episodes the variant's memory keeps, as training saw them."""
-    labels = relabel(read_labels(data), weighting)
-    kept = plan_memory(EpisodeTable.from_labels(labels), memory).kept
-    return compute_weights(labels.in_episodes(kept).trained_classes(), weighting).as_dict()
+    return compute_weights(kept_labels(data, weighting, memory).trained_classes(), weighting).as_dict()
+
+
+def variant_evaluated(cfg: StudyConfig, stage: Stage) -> int | None:
+    """How many of a variant's last checkpoints are evaluated: every one for the memory ablation (its
+    convergence), the last ``last_k`` under ``eval.checkpoints: last_k``, else the last one."""
+    if stage.part is Part.MEMORY:
+        return None
+    return cfg.base.eval.last_k if cfg.base.eval.checkpoints == CheckpointChoice.LAST_K else 1
+
+
+def final_result(curve: list[dict], last: int | None) -> dict:
+    """What a variant reports: its last checkpoint's evaluation or, over its ``last`` last checkpoints
+    (``last_k``), their mean success per trial state with its t interval and the still-learning flag,
+    as a rounds run reports its policies."""
+    keys = ("step", "success_rate", "success_ci95", "episodes")
+    if last is None or last == 1:
+        return {key: curve[-1][key] for key in keys}
+    summary = last_k_summary(curve)
+    per_state = mean_per_state([{e["seed"]: e["success"] for e in c["episodes"]} for c in curve])
+    return {
+        **summary,
+        "step": curve[-1]["step"],
+        "episodes": [{"seed": seed, "success": mean} for seed, mean in per_state.items()],
+    }
 
 
 def run_variant(cfg: StudyConfig, layout: StudyLayout, stage: Stage) -> dict:
@@ -226,30 +256,27 @@ def run_variant(cfg: StudyConfig, layout: StudyLayout, stage: Stage) -> dict:
     weighting = variant_weighting(cfg, stage, data)
     memory = variant_memory(cfg, stage, data)
     paths = train_variant(cfg, stage, data, weighting, memory, run.train.seed)
-    if stage.part is not Part.MEMORY:
-        paths = paths[-1:]
-    curve = evaluate_checkpoints(cfg, run, layout.variant(stage.name), paths)
-    final = curve[-1]
+    last = variant_evaluated(cfg, stage)
+    curve = evaluate_checkpoints(cfg, run, layout.variant(stage.name), paths[-last:] if last else paths)
     return {
         "data": str(data),
         "weighting": {"p_intv": weighting.p_intv, "as_robot": weighting.as_robot, "mode": weighting.mode},
         "memory": {"capacity": memory.capacity, "strategy": memory.strategy},
         "classes": trained_weights(data, weighting, memory),
         "curve": [{key: c[key] for key in ("step", "success_rate", "success_ci95")} for c in curve],
-        "final": {key: final[key] for key in ("step", "success_rate", "success_ci95", "episodes")},
-        "convergence": convergence(curve) if len(curve) > 1 else None,
+        "final": final_result(curve, last),
+        "convergence": convergence(curve) if last is None else None,
     }
 
 
 def variant_minutes(cfg: StudyConfig, stage: Stage, run: RoundsConfig) -> float:
     """Training plus the evaluation of each evaluated checkpoint, at ``run.pace``."""
     pace = run.pace
-    checkpoints = run.train.steps // cfg.ablations.save_freq if stage.part is Part.MEMORY else 1
+    steps = run.train.estimated_steps()
+    checkpoints = variant_evaluated(cfg, stage) or steps // cfg.ablations.save_freq
     frames = cfg.ablations.n_episodes * checkpoints * run.episode_frames() * pace.episode_length_share
-    seconds = (
-        pace.train_seconds(run.train.steps, run.train.batch_size)
-        + frames / pace.env_steps_per_s / run.eval.n_workers
-    )
+    eval_s = frames / pace.env_steps_per_s / run.eval.n_workers
+    seconds = pace.train_seconds(steps, run.train.batch_size) + eval_s
     return seconds / 60
 
 

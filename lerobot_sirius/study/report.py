@@ -154,6 +154,16 @@ def config_identity(cfg: StudyConfig) -> tuple[dict, str]:
     return encoded, digest
 
 
+def machine() -> str:
+    """The CPU model, cores and platform of this machine: a training on another CPU model need not
+    reproduce bit for bit, so each stage's marker names where it ran."""
+    cpuinfo = Path("/proc/cpuinfo")
+    names = [line.split(":", 1)[1].strip() for line in cpuinfo.read_text().splitlines()
+             if line.startswith("model name")] if cpuinfo.is_file() else []  # fmt: skip
+    model = names[0] if names else platform.processor() or platform.machine()
+    return f"{model} ({platform.machine()}), {len(os.sched_getaffinity(0))} cores, {platform.platform()}"
+
+
 def commit() -> str | None:
     """The git commit of the code that wrote the report (None outside a git checkout)."""
     here = Path(__file__).resolve().parent
@@ -231,17 +241,20 @@ def methods_summary(runs: dict[str, dict[int, RunResult]]) -> dict:
     return {"per_method": summary, "paired": differences, "gain_over_pi_1": gains}
 
 
-def learning_flags(runs: dict[str, dict[int, RunResult]]) -> dict:
-    """Per method stage, each policy's still-learning flag (``eval.checkpoints: last_k``; None where
-    its evaluation had one checkpoint), and the policies flagged, by stage and policy name."""
+def learning_flags(runs: dict[str, dict[int, RunResult]], variants: dict[str, tuple[Stage, dict]]) -> dict:
+    """Per method stage, each policy's still-learning flag, and per ablation variant its policy's
+    (``eval.checkpoints: last_k``; None where its evaluation had one checkpoint), and the policies
+    flagged, by stage and policy name."""
     stages = {
         f"{method}_seed_{seed}": [row.get("still_learning") for row in run.rows]
         for method, by_seed in runs.items()
         for seed, run in sorted(by_seed.items())
     }
     flagged = [f"{stage} pi_{r + 1}" for stage, flags in stages.items() for r, f in enumerate(flags) if f]
-    measured = any(f is not None for flags in stages.values() for f in flags)
-    return {"stages": stages, "flagged": flagged, "measured": measured}
+    ablations = {name: info["final"].get("still_learning") for name, (_, info) in variants.items()}
+    flagged += [name for name, flag in ablations.items() if flag]
+    measured = any(f is not None for flags in [*stages.values(), list(ablations.values())] for f in flags)
+    return {"stages": stages, "variants": ablations, "flagged": flagged, "measured": measured}
 
 
 def learning_markdown(flags: dict) -> list[str]:
@@ -253,9 +266,14 @@ def learning_markdown(flags: dict) -> list[str]:
             f"95 % interval above 0): {named}.", ""]  # fmt: skip
 
 
+def variant_outcomes(info: dict) -> Outcomes:
+    """A variant's per-trial outcomes: success per trial seed, or under ``last_k`` each state's mean
+    over the checkpoints evaluated."""
+    return {int(e["seed"]): e["success"] for e in info["final"]["episodes"]}
+
+
 def variant_row(name: str, info: dict, reference: tuple[str, Outcomes] | None) -> dict:
     final = info["final"]
-    outcomes = {int(e["seed"]): bool(e["success"]) for e in final["episodes"]}
     row = {
         "variant": name,
         "success_rate": final["success_rate"],
@@ -268,16 +286,13 @@ def variant_row(name: str, info: dict, reference: tuple[str, Outcomes] | None) -
         "class_weights": {c: v["weight"] for c, v in info["classes"].items()},
     }
     if reference is not None and reference[0] != name:
-        row["paired_vs_reference"] = paired_difference(outcomes, reference[1]).as_dict()
+        row["paired_vs_reference"] = paired_difference(variant_outcomes(info), reference[1]).as_dict()
     return row
 
 
 def ablations_summary(cfg: StudyConfig, finished: dict[str, tuple[Stage, Path]]) -> dict:
     variants = variant_results(finished)
-    outcomes = {
-        name: {int(e["seed"]): bool(e["success"]) for e in info["final"]["episodes"]}
-        for name, (_, info) in variants.items()
-    }
+    outcomes = {name: variant_outcomes(info) for name, (_, info) in variants.items()}
     references = {
         Part.MEMORY: "memory_base",
         Part.P_INTV: f"modes_{cfg.base.weighting.mode}",
@@ -398,7 +413,9 @@ def ablations_markdown(ablations: dict) -> list[str]:
         "## Ablations",
         "",
         "One seed; every variant evaluated on the same trials, compared with its reference on those trials "
-        "(paired difference with its t interval).",
+        "(paired difference with its t interval). A variant's success is its last checkpoint's (Wilson "
+        "interval) or, under `eval.checkpoints: last_k`, the mean of its last checkpoints (t interval over "
+        "the trial states).",
         "",
     ]
     for part in (Part.MEMORY, Part.P_INTV, Part.CLASSES, Part.MODES):
@@ -428,7 +445,7 @@ def ablations_markdown(ablations: dict) -> list[str]:
                 "variant",
                 "P*(intv)",
                 "capacity",
-                "success [Wilson 95 %]",
+                "success [95 %]",
                 "minus reference",
                 "steps to 90 %",
                 "steps to 90 % of final",
@@ -608,7 +625,7 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
         "title": f"{cfg.base.env.task}, seeds {cfg.seeds}, methods {cfg.methods}, {cfg.base.rounds} rounds",
         "output_dir": shown_path(cfg.output_dir),
         "command": command,
-        "machine": f"{platform.machine()}, {len(os.sched_getaffinity(0))} cores, {platform.platform()}",
+        "machine": machine(),
         "commit": commit(),
         "config_sha256": digest,
         "config": encoded,
@@ -623,7 +640,7 @@ def write_report(cfg: StudyConfig, command: str) -> Path:
         "sensitivity_lines": sensitivity(cfg),
         "measured_seed_sd": measured_seed_sd(runs),
         "methods": methods_summary(runs),
-        "still_learning": learning_flags(runs),
+        "still_learning": learning_flags(runs, variant_results(finished)),
         "ablations": ablations_summary(cfg, finished),
     }
     cfg.output_dir.mkdir(parents=True, exist_ok=True)

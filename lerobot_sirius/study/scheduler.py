@@ -22,7 +22,7 @@ from lerobot_sirius.stopping import Interrupted, worker_signals
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import run_stage
 from lerobot_sirius.study.plan import Stage, StudyLayout
-from lerobot_sirius.study.report import commit
+from lerobot_sirius.study.report import commit, machine
 
 
 def run_logged(cfg: StudyConfig, stage: Stage) -> int:
@@ -46,7 +46,7 @@ def run_logged(cfg: StudyConfig, stage: Stage) -> int:
         traceback.print_exc()
         sys.stderr.flush()
         return 1
-    info = {**info, "wall_s": time.perf_counter() - start, "commit": commit()}
+    info = {**info, "wall_s": time.perf_counter() - start, "commit": commit(), "machine": machine()}
     RunLayout(cfg.output_dir).finish(stage.name, info, [])
     print(f"=== finished in {time.perf_counter() - start:.0f} s", flush=True)
     return 0

@@ -1,0 +1,194 @@
+"""Unfinished stages carried over sittings: what a stage that a sitting stopped had done, kept in the
+archive so that the next sitting resumes it there instead of starting it again (docs/study.md,
+"Sittings").
+
+A method stage of a converged study runs longer than one sitting, so without this it would never
+finish on a machine whose output folder does not survive. ``--archive`` keeps, in
+``partial/<name>/``, the folder of each stage that has started and not finished, as the stage itself
+would resume from it:
+
+- its finished inner stages (round datasets, trained and evaluated policies, their markers) and the
+  evaluations of single checkpoints that a stopped evaluation had finished;
+- of each policy, only the checkpoints a later step reads: the one a round deploys and ``last`` of a
+  trained policy, the last ones its evaluation reads while it is not evaluated, and, while it still
+  trains, its latest checkpoint with the optimizer state that training resumes from;
+- no memories (the run rebuilds them from its round datasets, deterministically), plots or recordings.
+
+The snapshot is taken only while no study runs in the output folder (the run's lock is held), at the
+end of a run, stopped or not, and by ``--report_only``. A stage restored from it resumes exactly as it
+would have in the folder it was taken from; once the stage finishes and is archived, its snapshot is
+dropped. Nothing measured is measured again: a finished evaluation is read back, not rerun.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from pathlib import Path
+
+from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK
+
+from lerobot_sirius.rounds.config import Method
+from lerobot_sirius.rounds.layout import RunLayout, write_atomic
+from lerobot_sirius.rounds.stages import eval_stage, train_stage
+from lerobot_sirius.study.archive import ARCHIVE_FILE, NOT_CARRIED, read_index, relink_last_checkpoints
+from lerobot_sirius.study.config import StudyConfig
+from lerobot_sirius.study.jobs import copy_run, rounds_config, variant_evaluated
+from lerobot_sirius.study.plan import Kind, Stage, StudyLayout, build_plan, warm_start_name
+from lerobot_sirius.study.report import machine
+
+PARTIAL_DIR = "partial"
+TRAINING_STATE = "training_state"
+# A snapshot keeps the optimizer state of a policy that still trains; the rest is as for finished data.
+PARTIAL_NOT_CARRIED = tuple(p for p in NOT_CARRIED if p != TRAINING_STATE)
+# Inner markers a run rebuilds itself (its memories) rather than read from a snapshot.
+REBUILT_MARKERS = "memory_round_"
+
+
+def stage_folder(cfg: StudyConfig, stage: Stage) -> Path:
+    """Where a stage keeps its outputs: a rounds run, or an ablation variant's folder."""
+    study = StudyLayout(cfg.output_dir)
+    return study.variant(stage.name) if stage.kind is Kind.VARIANT else study.run(stage.name)
+
+
+def _steps(policy_run: Path) -> list[Path]:
+    checkpoints = policy_run / CHECKPOINTS_DIR
+    return sorted(p for p in checkpoints.iterdir() if p.name.isdigit()) if checkpoints.is_dir() else []
+
+
+def _last(policy_run: Path) -> Path | None:
+    link = policy_run / CHECKPOINTS_DIR / LAST_CHECKPOINT_LINK
+    return link.resolve() if link.is_dir() else None
+
+
+def _policy_needs(
+    policy_run: Path, trained: bool, evaluated: set[Path] | None, read: int | None
+) -> set[Path]:
+    """The step folders of one policy that a later step reads (see the module docstring): ``evaluated``
+    are those its finished evaluation kept (None while it is not evaluated), ``read`` how many of the
+    last ones an evaluation reads (None: all)."""
+    last = _last(policy_run)
+    if not trained:
+        return {last} if last is not None else set()
+    if evaluated is not None:
+        return evaluated | ({last} if last is not None else set())
+    steps = _steps(policy_run)
+    return {p.resolve() for p in (steps if read is None else steps[-read:])}
+
+
+def needed_checkpoints(cfg: StudyConfig, stage: Stage, folder: Path) -> tuple[set[Path], set[Path]]:
+    """The step folders (resolved) a snapshot of ``folder`` keeps, and those of them whose training goes
+    on (their optimizer state is kept as well)."""
+    layout = RunLayout(folder)
+    if stage.kind is Kind.VARIANT:
+        read = variant_evaluated(cfg, stage)
+        runs = [(folder / "policy", layout.done("train"), None, read)]
+    else:
+        seed = stage.params.get("seed", cfg.ablations.seed)
+        method = stage.params.get("method", Method.SIRIUS)
+        read = rounds_config(cfg, seed, method, folder).eval.evaluated_last()
+        runs = []
+        for policy_run in sorted((folder / "policies").glob("policy_???")):
+            k = int(policy_run.name.removeprefix("policy_"))
+            evaluated = None
+            if layout.done(eval_stage(k)):
+                evaluated = {layout.deployed_policy(k).resolve().parent}
+            runs.append((policy_run, layout.done(train_stage(k)), evaluated, read))
+    kept, training = set(), set()
+    for policy_run, trained, evaluated, n in runs:
+        needs = _policy_needs(policy_run, trained, evaluated, n)
+        kept |= needs
+        training |= set() if trained else needs
+    return kept, training
+
+
+def inherited_markers(cfg: StudyConfig, stage: Stage) -> set[str]:
+    """Inner markers a stage starts with, copied from the warm start it is started from."""
+    if stage.kind not in (Kind.METHOD, Kind.REACTION) or stage.params.get("method") == Method.IQL:
+        return set()
+    seed = stage.params.get("seed", cfg.ablations.seed)
+    for root in (StudyLayout(cfg.output_dir).run(warm_start_name(seed)),
+                 cfg.archive / "data" / warm_start_name(seed)):  # fmt: skip
+        if root.is_dir():
+            return {p.stem for p in (root / "stages").glob("*.json")}
+    return set()
+
+
+def has_progress(cfg: StudyConfig, stage: Stage, folder: Path) -> bool:
+    """Whether ``folder`` holds work of its own: a finished inner stage beyond those it started with,
+    or a policy that is training from a checkpoint."""
+    markers = {p.stem for p in (folder / "stages").glob("*.json") if not p.stem.startswith(REBUILT_MARKERS)}
+    return bool(markers - inherited_markers(cfg, stage)) or bool(needed_checkpoints(cfg, stage, folder)[1])
+
+
+def _snapshot(cfg: StudyConfig, stage: Stage, folder: Path, target: Path) -> None:
+    """Copy what resuming ``folder`` needs into ``target`` (made aside, then renamed into place)."""
+    kept, training = needed_checkpoints(cfg, stage, folder)
+
+    def ignore(where: str, names: list[str]) -> set[str]:
+        here = Path(where)
+        ignored = set(shutil.ignore_patterns(*PARTIAL_NOT_CARRIED)(where, names))
+        ignored |= {n for n in names if n.startswith(REBUILT_MARKERS) and here.name == "stages"}
+        if here.name == CHECKPOINTS_DIR:
+            ignored |= {n for n in names if (here / n).is_symlink() or (here / n).resolve() not in kept}
+        if TRAINING_STATE in names and here.resolve() not in training:
+            ignored.add(TRAINING_STATE)
+        return ignored
+
+    aside = target.with_name(f".{target.name}.copy")
+    shutil.rmtree(aside, ignore_errors=True)
+    shutil.copytree(folder, aside, symlinks=True, ignore=ignore)
+    shutil.rmtree(target, ignore_errors=True)
+    aside.rename(target)
+
+
+def save_partial(cfg: StudyConfig, digest: str, commit: str | None) -> list[str]:
+    """Snapshot every started, unfinished stage of the output folder into the archive and drop the
+    snapshots of archived stages; returns the names snapshotted. Call it only while no run uses the
+    output folder."""
+    index = read_index(cfg.archive, digest)
+    partial = index.setdefault("partial", {})
+    markers, saved = RunLayout(cfg.output_dir), []
+    for stage in build_plan(dataclasses.replace(cfg, only=None)):
+        target, folder = cfg.archive / PARTIAL_DIR / stage.name, stage_folder(cfg, stage)
+        if stage.name in index["stages"]:
+            shutil.rmtree(target, ignore_errors=True)
+            partial.pop(stage.name, None)
+        elif not markers.done(stage.name) and folder.is_dir() and has_progress(cfg, stage, folder):
+            _snapshot(cfg, stage, folder, target)
+            partial[stage.name] = {
+                "from": str(folder),
+                "saved": time.strftime("%Y-%m-%d %H:%M:%S"),
+                "saved_commit": commit,
+                "saved_on": machine(),
+                "finished_inner_stages": sorted(p.stem for p in (target / "stages").glob("*.json")),
+            }
+            saved.append(stage.name)
+    if not partial:
+        index.pop("partial")
+        shutil.rmtree(cfg.archive / PARTIAL_DIR, ignore_errors=True)
+    write_atomic(cfg.archive / ARCHIVE_FILE, json.dumps(index, indent=2, sort_keys=True))
+    return saved
+
+
+def to_resume(cfg: StudyConfig, digest: str, todo: list[Stage]) -> list[str]:
+    """The stages to run that the archive holds a snapshot of and the output folder lacks."""
+    if cfg.archive is None:
+        return []
+    partial = read_index(cfg.archive, digest).get("partial", {})
+    return [s.name for s in todo if s.name in partial and not stage_folder(cfg, s).exists()]
+
+
+def restore_partial(cfg: StudyConfig, digest: str, names: list[str]) -> None:
+    """Put the snapshots of stages ``names`` into the output folder, with the paths their files recorded
+    rewritten and LeRobot's ``last`` links made again."""
+    if not names:
+        return
+    partial = read_index(cfg.archive, digest)["partial"]
+    stages = {stage.name: stage for stage in build_plan(dataclasses.replace(cfg, only=None))}
+    for name in names:
+        folder = stage_folder(cfg, stages[name])
+        copy_run(cfg.archive / PARTIAL_DIR / name, folder, recorded_as=Path(partial[name]["from"]))
+        relink_last_checkpoints(folder)
