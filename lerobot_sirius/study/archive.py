@@ -27,6 +27,7 @@ import dataclasses
 import json
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -148,9 +149,15 @@ def _carry_run(stage: Stage, run: Path, target: Path) -> None:
             ignored |= {n for n in names if (Path(folder) / n).resolve() not in kept}
         return ignored
 
+    copy_into_place(run, target, ignore)
+
+
+def copy_into_place(source: Path, target: Path, ignore: Callable[[str, list[str]], set[str]]) -> None:
+    """Replace ``target`` by a copy of ``source`` without what ``ignore`` names (``shutil.copytree``'s),
+    made aside and renamed into place, so a kill leaves the old copy or the new one, never half of one."""
     aside = target.with_name(f".{target.name}.copy")
     shutil.rmtree(aside, ignore_errors=True)
-    shutil.copytree(run, aside, symlinks=True, ignore=ignore)
+    shutil.copytree(source, aside, symlinks=True, ignore=ignore)
     shutil.rmtree(target, ignore_errors=True)
     aside.rename(target)
 

@@ -33,7 +33,13 @@ from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK
 from lerobot_sirius.rounds.config import Method
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
 from lerobot_sirius.rounds.stages import eval_stage, train_stage
-from lerobot_sirius.study.archive import ARCHIVE_FILE, NOT_CARRIED, read_index, relink_last_checkpoints
+from lerobot_sirius.study.archive import (
+    ARCHIVE_FILE,
+    NOT_CARRIED,
+    copy_into_place,
+    read_index,
+    relink_last_checkpoints,
+)
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import copy_run, rounds_config, variant_evaluated
 from lerobot_sirius.study.plan import Kind, Stage, StudyLayout, build_plan, warm_start_name
@@ -124,7 +130,7 @@ def has_progress(cfg: StudyConfig, stage: Stage, folder: Path) -> bool:
 
 
 def _snapshot(cfg: StudyConfig, stage: Stage, folder: Path, target: Path) -> None:
-    """Copy what resuming ``folder`` needs into ``target`` (made aside, then renamed into place)."""
+    """Copy what resuming ``folder`` needs into ``target``."""
     kept, training = needed_checkpoints(cfg, stage, folder)
 
     def ignore(where: str, names: list[str]) -> set[str]:
@@ -137,11 +143,7 @@ def _snapshot(cfg: StudyConfig, stage: Stage, folder: Path, target: Path) -> Non
             ignored.add(TRAINING_STATE)
         return ignored
 
-    aside = target.with_name(f".{target.name}.copy")
-    shutil.rmtree(aside, ignore_errors=True)
-    shutil.copytree(folder, aside, symlinks=True, ignore=ignore)
-    shutil.rmtree(target, ignore_errors=True)
-    aside.rename(target)
+    copy_into_place(folder, target, ignore)
 
 
 def save_partial(cfg: StudyConfig, digest: str, commit: str | None) -> list[str]:
