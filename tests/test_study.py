@@ -432,10 +432,12 @@ def test_a_stage_stopped_in_one_sitting_resumes_in_the_next_from_the_archive(tmp
     assert set(index["stages"]) == {"warm_start_seed_0"} and set(index["partial"]) == {"sirius_seed_0"}
     snapshot = archive / "partial" / "sirius_seed_0"
     assert "record_round_001" in index["partial"]["sirius_seed_0"]["finished_inner_stages"]
-    # Of pi_1 its deployed checkpoint; of pi_2, still training, its last one with the optimizer state.
+    # Nothing of the warm start (the archive carries it); of pi_2, still training, its last checkpoint
+    # with the optimizer state.
+    assert index["partial"]["sirius_seed_0"]["onto"] == "warm_start_seed_0"
+    assert not [p for p in ("policies/policy_001", "rounds/round_000") if (snapshot / p).exists()]
     states = list(snapshot.rglob("training_state"))
     assert states and all(p.parents[2].name == "policy_002" for p in states)
-    assert len(list((snapshot / "policies" / "policy_001" / "checkpoints").iterdir())) == 1
     assert len(list((snapshot / "policies" / "policy_002" / "checkpoints").iterdir())) == 1
     assert not (snapshot / "memory").exists() and not [p for p in snapshot.rglob("*") if p.is_symlink()]
     recorded = (snapshot / "stages" / "record_round_001.json").read_text()

@@ -56,20 +56,22 @@ def rounds_config(
     return run
 
 
-def copy_run(source: Path, target: Path, recorded_as: Path | None = None) -> None:
-    """Start ``target`` as a copy of the finished run ``source``, the paths its markers recorded (those
-    of ``source``, or of ``recorded_as`` for an archived copy) rewritten to the copy.
+def copy_run(source: Path, target: Path, recorded_as: Path | None = None, onto: Path | None = None) -> None:
+    """Start ``target`` as a copy of the run ``source`` (laid over a copy of the run ``onto``, when
+    given), the paths their markers recorded (those of ``source``, or of ``recorded_as`` for an
+    archived copy, and of ``onto``) rewritten to the copy.
 
     The copy is made aside and renamed into place, so a kill leaves no half-copied run behind.
     """
     if target.exists():
         return
-    recorded = str(recorded_as or source)
     aside = target.with_name(f".{target.name}.copy")
     shutil.rmtree(aside, ignore_errors=True)
-    shutil.copytree(source, aside, symlinks=True)
-    for path in [*aside.glob("stages/*.json"), *aside.glob("eval/*.json")]:
-        path.write_text(path.read_text().replace(recorded, str(target)))
+    layers = ([(onto, onto)] if onto is not None else []) + [(source, recorded_as or source)]
+    for layer, recorded in layers:
+        shutil.copytree(layer, aside, symlinks=True, dirs_exist_ok=True)
+        for path in [*aside.glob("stages/*.json"), *aside.glob("eval/*.json")]:
+            path.write_text(path.read_text().replace(str(recorded), str(target)))
     aside.rename(target)
 
 

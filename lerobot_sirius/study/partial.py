@@ -12,7 +12,9 @@ would resume from it:
 - of each policy, only the checkpoints a later step reads: the one a round deploys and ``last`` of a
   trained policy, the last ones its evaluation reads while it is not evaluated, and, while it still
   trains, its latest checkpoint with the optimizer state that training resumes from;
-- no memories (the run rebuilds them from its round datasets, deterministically), plots or recordings.
+- no memories (the run rebuilds them from its round datasets, deterministically), plots or recordings;
+- nothing a method or reaction stage copied from its warm start (its demos, pi_1, their markers): the
+  archive carries that warm start's data, and restoring lays the snapshot over a copy of it.
 
 The snapshot is taken only while no study runs in the output folder (the run's lock is held), at the
 end of a run, stopped or not, and by ``--report_only``. A stage restored from it resumes exactly as it
@@ -30,6 +32,7 @@ from pathlib import Path
 
 from lerobot.utils.constants import CHECKPOINTS_DIR, LAST_CHECKPOINT_LINK
 
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.rounds.config import Method
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
 from lerobot_sirius.rounds.stages import eval_stage, train_stage
@@ -110,32 +113,40 @@ def needed_checkpoints(cfg: StudyConfig, stage: Stage, folder: Path) -> tuple[se
     return kept, training
 
 
-def inherited_markers(cfg: StudyConfig, stage: Stage) -> set[str]:
-    """Inner markers a stage starts with, copied from the warm start it is started from."""
+def started_from(cfg: StudyConfig, stage: Stage) -> Path | None:
+    """The warm start a stage's run starts as a copy of (in the output folder), or None."""
     if stage.kind not in (Kind.METHOD, Kind.REACTION) or stage.params.get("method") == Method.IQL:
+        return None
+    return StudyLayout(cfg.output_dir).run(warm_start_name(stage.params.get("seed", cfg.ablations.seed)))
+
+
+def inherited(cfg: StudyConfig, stage: Stage) -> set[str]:
+    """The entries two levels down (``rounds/round_000``, ``policies/policy_001``, ``stages/<marker>``,
+    ...) a stage's folder copied from its warm start; a snapshot leaves them out, since the archive
+    carries that warm start's data, and restoring lays the snapshot over a copy of it."""
+    warm_start = started_from(cfg, stage)
+    if warm_start is None or not warm_start.is_dir():
         return set()
-    seed = stage.params.get("seed", cfg.ablations.seed)
-    for root in (StudyLayout(cfg.output_dir).run(warm_start_name(seed)),
-                 cfg.archive / "data" / warm_start_name(seed)):  # fmt: skip
-        if root.is_dir():
-            return {p.stem for p in (root / "stages").glob("*.json")}
-    return set()
+    return {str(p.relative_to(warm_start)) for p in warm_start.glob("*/*")}
 
 
 def has_progress(cfg: StudyConfig, stage: Stage, folder: Path) -> bool:
     """Whether ``folder`` holds work of its own: a finished inner stage beyond those it started with,
     or a policy that is training from a checkpoint."""
-    markers = {p.stem for p in (folder / "stages").glob("*.json") if not p.stem.startswith(REBUILT_MARKERS)}
-    return bool(markers - inherited_markers(cfg, stage)) or bool(needed_checkpoints(cfg, stage, folder)[1])
+    markers = {f"stages/{p.name}" for p in (folder / "stages").glob("*.json")
+               if not p.stem.startswith(REBUILT_MARKERS)}  # fmt: skip
+    return bool(markers - inherited(cfg, stage)) or bool(needed_checkpoints(cfg, stage, folder)[1])
 
 
 def _snapshot(cfg: StudyConfig, stage: Stage, folder: Path, target: Path) -> None:
     """Copy what resuming ``folder`` needs into ``target``."""
     kept, training = needed_checkpoints(cfg, stage, folder)
+    copied = inherited(cfg, stage)
 
     def ignore(where: str, names: list[str]) -> set[str]:
         here = Path(where)
         ignored = set(shutil.ignore_patterns(*PARTIAL_NOT_CARRIED)(where, names))
+        ignored |= {n for n in names if str((here / n).relative_to(folder)) in copied}
         ignored |= {n for n in names if n.startswith(REBUILT_MARKERS) and here.name == "stages"}
         if here.name == CHECKPOINTS_DIR:
             ignored |= {n for n in names if (here / n).is_symlink() or (here / n).resolve() not in kept}
@@ -159,9 +170,11 @@ def save_partial(cfg: StudyConfig, digest: str, commit: str | None) -> list[str]
             shutil.rmtree(target, ignore_errors=True)
             partial.pop(stage.name, None)
         elif not markers.done(stage.name) and folder.is_dir() and has_progress(cfg, stage, folder):
+            onto = started_from(cfg, stage) if inherited(cfg, stage) else None
             _snapshot(cfg, stage, folder, target)
             partial[stage.name] = {
                 "from": str(folder),
+                "onto": None if onto is None else onto.name,
                 "saved": time.strftime("%Y-%m-%d %H:%M:%S"),
                 "saved_commit": commit,
                 "saved_on": machine(),
@@ -184,13 +197,18 @@ def to_resume(cfg: StudyConfig, digest: str, todo: list[Stage]) -> list[str]:
 
 
 def restore_partial(cfg: StudyConfig, digest: str, names: list[str]) -> None:
-    """Put the snapshots of stages ``names`` into the output folder, with the paths their files recorded
+    """Put the snapshots of stages ``names`` into the output folder (laid over a copy of the warm start
+    they started from, which the output folder holds by then), with the paths their files recorded
     rewritten and LeRobot's ``last`` links made again."""
     if not names:
         return
     partial = read_index(cfg.archive, digest)["partial"]
     stages = {stage.name: stage for stage in build_plan(dataclasses.replace(cfg, only=None))}
     for name in names:
-        folder = stage_folder(cfg, stages[name])
-        copy_run(cfg.archive / PARTIAL_DIR / name, folder, recorded_as=Path(partial[name]["from"]))
+        folder, onto = stage_folder(cfg, stages[name]), partial[name].get("onto")
+        warm_start = None if onto is None else StudyLayout(cfg.output_dir).run(onto)
+        if warm_start is not None and not warm_start.is_dir():
+            raise SiriusDataError(f"{cfg.archive / PARTIAL_DIR / name}: it was saved over {onto}, which "
+                                  f"{cfg.output_dir} lacks")  # fmt: skip
+        copy_run(cfg.archive / PARTIAL_DIR / name, folder, Path(partial[name]["from"]), onto=warm_start)
         relink_last_checkpoints(folder)
