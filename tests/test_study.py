@@ -393,13 +393,16 @@ def test_intervals_are_clipped_and_paired_by_state():
     assert np.isfinite(detectable_over_seeds(0.06, 3, 0.8))
 
 
-def test_the_committed_archive_belongs_to_its_config(tmp_path):
-    """Settings added since docs/results/archive was written keep the config's hash at their neutral
+@pytest.mark.parametrize(
+    ("archive", "config"), [("archive", "study_cpu"), ("archive_converged", "study_cpu_converged")]
+)
+def test_the_committed_archive_belongs_to_its_config(archive, config, tmp_path):
+    """Settings added since a committed archive was written keep the config's hash at their neutral
     values (report.ADDED_SETTINGS), and so do the config fields only LeRobot 0.7 has, so the archive of
-    configs/study_cpu.yaml (written under 0.4.4) is still accepted, under either release."""
-    archive = REPO / "docs" / "results" / "archive"
-    sha = json.loads((archive / "archive.json").read_text())["config_sha256"]
-    config = REPO / "configs" / "study_cpu.yaml"
+    each study config (written under 0.4.4) is still accepted, under either release, and the study
+    in progress can go on from it."""
+    sha = json.loads((REPO / "docs" / "results" / archive / "archive.json").read_text())["config_sha256"]
+    config = REPO / "configs" / f"{config}.yaml"
     cfg = parse_study_args([f"--config_path={config}", f"--output_dir={tmp_path}"])
     assert config_identity(cfg)[1] == sha
 
