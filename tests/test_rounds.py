@@ -313,7 +313,7 @@ def test_the_console_is_banner_bars_a_line_per_stage_and_the_table(tmp_path):
 
 def test_a_budget_in_passes_over_the_memory_and_the_last_checkpoints_evaluated_on_the_same_trials(tmp_path):
     """Each policy trains its passes over the memory; its last checkpoints are evaluated on the same
-    trials, and a stopped evaluation resumes from the checkpoints it had finished."""
+    trials, and a stopped evaluation resumes from the checkpoints it had finished (of the same weights)."""
     out = tmp_path / "run"
     flags = ["--rounds=1", "--train.epochs=2", "--train.max_steps=40", "--train.save_freq=6", "--rerun=false",
              "--eval.checkpoints=last_k", "--eval.last_k=3", "--eval.n_episodes=4"]  # fmt: skip
@@ -351,6 +351,17 @@ def test_a_budget_in_passes_over_the_memory_and_the_last_checkpoints_evaluated_o
     assert again.returncode == 0, again.stderr[-3000:]
     assert {p: p.stat().st_mtime_ns for p in cached[1:]} == stamps and cached[0].is_file()
     assert layout.info("eval_policy_002") == before
+    # A cached evaluation of other weights than the checkpoint holds now (a policy trained again) is
+    # not read back: that checkpoint is evaluated again.
+    stale = {**json.loads(cached[1].read_text()), "weights_sha256": "0" * 64}
+    cached[1].write_text(json.dumps(stale))
+    for path in (layout.marker("eval_policy_002"), layout.eval_result(2)):
+        path.unlink()
+    kept = cached[2].stat().st_mtime_ns
+    again = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert json.loads(cached[1].read_text())["weights_sha256"] != "0" * 64
+    assert cached[2].stat().st_mtime_ns == kept and layout.info("eval_policy_002") == before
 
 
 def test_rerun_of_a_finished_run_redoes_nothing(finished_run):

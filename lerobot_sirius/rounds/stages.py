@@ -7,16 +7,19 @@ spawned worker processes.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import shutil
 import subprocess
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import draccus
 import numpy as np
 import torch
+from huggingface_hub.constants import SAFETENSORS_SINGLE_FILE
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.constants import CHECKPOINTS_DIR, PRETRAINED_MODEL_DIR
 
@@ -42,6 +45,8 @@ from lerobot_sirius.stopping import EXIT_CODES, Interrupted
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
 ROUND_SEED_STRIDE = 10_000
+# The key of a cached checkpoint evaluation that names the weights it measured.
+WEIGHTS_KEY = "weights_sha256"
 
 
 def limit_threads(cfg: RoundsConfig) -> None:
@@ -409,17 +414,35 @@ def checkpoint_result(layout: RunLayout, path: Path, result: dict) -> dict:
     return {**result, "checkpoint": layout.relative(path), "policy": layout.relative(path)}
 
 
+def weights_sha256(checkpoint: Path) -> str:
+    """sha256 of a checkpoint's weights (LeRobot's ``model.safetensors``)."""
+    return hashlib.sha256((checkpoint / SAFETENSORS_SINGLE_FILE).read_bytes()).hexdigest()
+
+
+def cached_evaluation(cache: Path, checkpoint: Path, evaluate_once: Callable[[], dict]) -> dict:
+    """``evaluate_once()``'s evaluation of ``checkpoint``, kept in ``cache`` as soon as it ends and read
+    back while the checkpoint holds the weights it measured (their sha256): a stopped evaluation of
+    several checkpoints redoes none that had finished, and a policy trained again is evaluated again."""
+    weights = weights_sha256(checkpoint)
+    if cache.is_file():
+        kept = json.loads(cache.read_text())
+        if kept.get(WEIGHTS_KEY) == weights:
+            return kept
+    result = {**evaluate_once(), WEIGHTS_KEY: weights}
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    write_atomic(cache, json.dumps(result, indent=2))
+    return result
+
+
 def evaluated_checkpoint(
     cfg: RoundsConfig, layout: RunLayout, path: Path, n_episodes: int, seed: int
 ) -> dict:
-    """``checkpoint_result`` of one checkpoint on the given trials, read back if it was evaluated before
-    (``RunLayout.checkpoint_eval``): the same seeded trials give the same outcomes, measured once."""
+    """``checkpoint_result`` of one checkpoint on the given trials, measured once
+    (``cached_evaluation`` in ``RunLayout.checkpoint_eval``)."""
     cache = layout.checkpoint_eval(path, n_episodes, seed)
-    if not cache.is_file():
-        result = checkpoint_result(layout, path, evaluate_policy(cfg, path, n_episodes, seed))
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(cache, json.dumps(result, indent=2))
-    return json.loads(cache.read_text())
+    return cached_evaluation(
+        cache, path, lambda: checkpoint_result(layout, path, evaluate_policy(cfg, path, n_episodes, seed))
+    )
 
 
 def ensure_eval(cfg: RoundsConfig, layout: RunLayout, k: int) -> None:

@@ -7,7 +7,6 @@ training checkpoints and per-checkpoint evaluations. Jobs return the facts the s
 from __future__ import annotations
 
 import copy
-import json
 import shutil
 import time
 from pathlib import Path
@@ -22,9 +21,9 @@ from lerobot_sirius.data.weighting import Scheme, WeightingConfig, compute_weigh
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import local_repo_id
 from lerobot_sirius.rounds.config import CheckpointChoice, Method, RoundsConfig
-from lerobot_sirius.rounds.layout import RunLayout, write_atomic
+from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.pipeline import run_rounds
-from lerobot_sirius.rounds.stages import evaluate_policy, last_k_summary, limit_threads
+from lerobot_sirius.rounds.stages import cached_evaluation, evaluate_policy, last_k_summary, limit_threads
 from lerobot_sirius.statistics import mean_per_state
 from lerobot_sirius.study.config import Part, StudyConfig
 from lerobot_sirius.study.plan import Kind, Stage, StudyLayout, VariantData, method_name, warm_start_name
@@ -166,17 +165,17 @@ def convergence(curve: list[dict]) -> dict:
 
 
 def evaluate_checkpoints(cfg: StudyConfig, run: RoundsConfig, folder: Path, paths: list[Path]) -> list[dict]:
-    """Each checkpoint on the ablation trials, cached per checkpoint (a rerun skips evaluated ones)."""
-    curve = []
-    for path in paths:
+    """Each checkpoint on the ablation trials, cached per checkpoint (``cached_evaluation``: a rerun
+    skips evaluated ones)."""
+
+    def measured(path: Path) -> dict:
         step = int(path.parent.name)
-        cache = folder / "eval" / f"{step:06d}.json"
-        if not cache.is_file():
-            result = evaluate_policy(run, path, cfg.ablations.n_episodes, run.eval.seed)
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            write_atomic(cache, json.dumps({"step": step, "checkpoint": str(path), **result}, indent=2))
-        curve.append(json.loads(cache.read_text()))
-    return curve
+        return cached_evaluation(folder / "eval" / f"{step:06d}.json", path, lambda: {
+            "step": step, "checkpoint": str(path),
+            **evaluate_policy(run, path, cfg.ablations.n_episodes, run.eval.seed),
+        })  # fmt: skip
+
+    return [measured(path) for path in paths]
 
 
 def train_variant(
