@@ -17,8 +17,9 @@ Messages that are not on these lists are never dropped.
 A command that prints its own progress (``rounds``: banner, progress bars, one line per stage, the
 final table) runs ``quiet``: the console shows warnings and errors only, and what LeRobot prints or
 draws while loading weights or rewriting datasets (``third_party_output``) goes to the debug log.
-Processes a command spawns (evaluation workers, parallel stages) take the same settings
-(``inherit_console``, through the environment). ``--verbose`` shows everything.
+Processes a command starts (evaluation workers, parallel stages) take the same settings: the command
+passes ``console_mode()`` to each, which calls ``inherit_console`` with it. ``--verbose`` shows
+everything.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ from lerobot.utils.utils import init_logging
 from tqdm.contrib.logging import logging_redirect_tqdm
 
 VERBOSE_FLAG = "--verbose"
-# How the command that started this process set up its console, for the processes it spawns.
+# How this process's console is set up (``is_quiet``, ``console_mode``).
 CONSOLE_ENV = "LEROBOT_SIRIUS_CONSOLE"
 VERBOSE, QUIET, NORMAL = "verbose", "quiet", "normal"
 
@@ -108,9 +109,13 @@ def is_quiet() -> bool:
     return os.environ.get(CONSOLE_ENV) == QUIET
 
 
-def inherit_console() -> None:
-    """A spawned worker: the console of the command that started it (the default one otherwise)."""
-    mode = os.environ.get(CONSOLE_ENV, NORMAL)
+def console_mode() -> str:
+    """How this process's console is set up, for the workers it starts (``inherit_console``)."""
+    return os.environ.get(CONSOLE_ENV, NORMAL)
+
+
+def inherit_console(mode: str) -> None:
+    """A worker: the console ``mode`` of the command that started it (``console_mode()`` there)."""
     setup_console(verbose=mode == VERBOSE, quiet=mode == QUIET)
 
 

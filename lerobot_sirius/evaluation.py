@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import multiprocessing
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -23,7 +22,7 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_sirius.console import inherit_console
+from lerobot_sirius.console import console_mode, inherit_console
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimEnvConfig
 from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.experts.style import ExpertStyleConfig
@@ -31,6 +30,7 @@ from lerobot_sirius.policy_loading import check_policy_path
 from lerobot_sirius.ray_session import RayConfig, ray_session, wait_any
 from lerobot_sirius.references import PolicyRef
 from lerobot_sirius.stopping import worker_signals
+from lerobot_sirius.workers import worker_context
 
 EXPERT = "expert"
 Z_95 = 1.959964  # two-sided 95 % normal quantile, for the Wilson interval
@@ -151,10 +151,10 @@ def _init_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
     _WORKER["actor"] = make_actor(env_cfg.task, policy)
 
 
-def _init_pool_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
-    """A pool worker: the parent's console and Ctrl-C handling (it stops the pool); then build env and
-    actor (robosuite's import-time notes come after the console is set up, so they are dropped)."""
-    inherit_console()
+def _init_pool_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs, console: str) -> None:
+    """A pool worker: the parent's ``console`` and Ctrl-C handling (it stops the pool); then build env
+    and actor (robosuite's import-time notes come after the console is set up, so they are dropped)."""
+    inherit_console(console)
     worker_signals()
     _init_worker(env_cfg, policy)
 
@@ -268,8 +268,7 @@ def run_eval(cfg: EvalCommandConfig, progress: bool = True) -> dict:
         with local_worker(cfg.env, cfg.policy) as episode:
             results = list(tqdm(map(episode, seeds), **bar))
     else:
-        context = multiprocessing.get_context("spawn")  # OpenGL and torch state must not be forked
-        pool = context.Pool(workers, _init_pool_worker, (cfg.env, cfg.policy))
+        pool = worker_context().Pool(workers, _init_pool_worker, (cfg.env, cfg.policy, console_mode()))
         try:
             results = list(tqdm(pool.imap_unordered(run_episode, seeds), **bar))
         except BaseException:

@@ -304,8 +304,10 @@ def test_the_console_is_banner_bars_a_line_per_stage_and_the_table(tmp_path):
     drawn = quiet.stderr.replace("\r", "\n").splitlines()
     bars = {line.split(":")[0].strip() for line in drawn if line.strip()}
     assert bars <= {"round 0", "round 1", "train", "eval episodes", "rollout"}, bars
-    verbose = subprocess.run(rounds_command(tmp_path / "verbose", *flags, "--verbose"), capture_output=True,
-                             text=True, timeout=600, env=env)  # fmt: skip
+    # The warm start's policy alone (demos, pi_1 trained and evaluated on 2 workers) shows the same notes.
+    loud = ["--rounds=0", *flags[1:], "--verbose"]
+    verbose = subprocess.run(rounds_command(tmp_path / "verbose", *loud), capture_output=True, text=True,
+                             timeout=600, env=env)  # fmt: skip
     assert verbose.returncode == 0, verbose.stderr[-3000:]
     shown = verbose.stdout + verbose.stderr
     assert "No private macro file found" in shown and "Loading weights" in shown, shown[-3000:]

@@ -184,23 +184,28 @@ def test_ablations_vary_one_setting_each(tiny_study):
     assert any(p.startswith("/timelines/reaction_5") for p in paths)
 
 
-def test_report_only_and_dry_run_run_nothing(tiny_study, tmp_path):
+def in_process(capsys, out: Path, *flags: str) -> str:
+    """``study`` run by the CLI's entry point in this process (no worker is started): its stdout."""
+    assert main(["study", f"--config_path={TINY}", f"--output_dir={out}", *flags]) == 0
+    return capsys.readouterr().out
+
+
+def test_report_only_and_dry_run_run_nothing(tiny_study, tmp_path, capsys):
     out = tiny_study[0]
     before = json.loads((out / "study.json").read_text())
-    again = study(out, "--report_only", "--jobs=1")
-    assert again.returncode == 0, again.stderr[-2000:]
+    in_process(capsys, out, "--report_only", "--jobs=1")
     after = json.loads((out / "study.json").read_text())
     assert after["config_sha256"] == before["config_sha256"]  # --jobs does not change what is computed
     assert after["methods"] == before["methods"]
-    dry = study(tmp_path / "dry", "--dry_run", "--only=memory")
-    assert dry.returncode == 0 and "memory_lfi_50pct" in dry.stdout and "iwr_seed_0" not in dry.stdout
-    assert "sirius_seed_0" in dry.stdout and not (tmp_path / "dry").exists()
-    several = study(tmp_path / "dry", "--dry_run", "--only=p_intv,modes")
-    assert "p_intv_step_1" in several.stdout and "modes_loss" in several.stdout
-    assert "memory_base" not in several.stdout and "classes_no_intv" not in several.stdout
-    one = study(tmp_path / "dry", "--dry_run", "--only=bc_seed_1")  # a stage: with what it needs
-    ran = [line.split(":")[0].strip() for line in one.stdout.splitlines() if "_seed_" in line.split(":")[0]]
-    assert set(ran) == {"warm_start_seed_1", "sirius_seed_1", "bc_seed_1"}, one.stdout
+    dry = in_process(capsys, tmp_path / "dry", "--dry_run", "--only=memory")
+    assert "memory_lfi_50pct" in dry and "iwr_seed_0" not in dry
+    assert "sirius_seed_0" in dry and not (tmp_path / "dry").exists()
+    several = in_process(capsys, tmp_path / "dry", "--dry_run", "--only=p_intv,modes")
+    assert "p_intv_step_1" in several and "modes_loss" in several
+    assert "memory_base" not in several and "classes_no_intv" not in several
+    one = in_process(capsys, tmp_path / "dry", "--dry_run", "--only=bc_seed_1")  # a stage: with what it needs
+    ran = [line.split(":")[0].strip() for line in one.splitlines() if "_seed_" in line.split(":")[0]]
+    assert set(ran) == {"warm_start_seed_1", "sirius_seed_1", "bc_seed_1"}, one
 
 
 def test_an_archive_carries_the_results_over_sittings(tiny_study, tmp_path):

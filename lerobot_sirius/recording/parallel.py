@@ -14,7 +14,6 @@ any number of workers; only the wall time changes (docs/architecture.md, "Parall
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
 import queue
 import signal
 from dataclasses import dataclass, field
@@ -23,11 +22,12 @@ from types import TracebackType
 
 import torch
 
-from lerobot_sirius.console import inherit_console
+from lerobot_sirius.console import console_mode, inherit_console
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.recording.config import FleetConfig, RecordConfig
 from lerobot_sirius.recording.loop import EpisodeOutcome, Session, open_session, record_episodes, run_episode
+from lerobot_sirius.workers import worker_context
 
 # How often the parent looks for a signal while it waits for the next attempt (seconds).
 POLL_S = 0.2
@@ -64,14 +64,14 @@ def worker_config(cfg: RecordConfig) -> RecordConfig:
     return dataclasses.replace(cfg, workers=1, outcomes_log=None, resume=False, fleet=FleetConfig())
 
 
-def _serve(cfg: RecordConfig, torch_threads: int, tasks: Queue, results: Queue) -> None:
+def _serve(cfg: RecordConfig, torch_threads: int, console: str, tasks: Queue, results: Queue) -> None:
     """A worker: open its session once, then run each attempt number it is given and send the result.
 
     It has the parent's console and the parent's torch thread count (the same count keeps the
     policy's arithmetic, hence its actions, identical to a one-worker session's). Ctrl-C is the
     parent's to handle; SIGTERM ends the worker at once (the parent terminates it when it is done).
     """
-    inherit_console()
+    inherit_console(console)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     torch.set_num_threads(torch_threads)
     buffer = EpisodeBuffer()
@@ -92,9 +92,9 @@ class AttemptPool:
     """Spawned workers that run the attempts from the parent's current one on, one per worker."""
 
     def __init__(self, cfg: RecordConfig, first: int):
-        context = multiprocessing.get_context("spawn")  # OpenGL and torch state must not be forked
+        context = worker_context()
         self.tasks, self.results = context.Queue(), context.Queue()
-        args = (worker_config(cfg), torch.get_num_threads(), self.tasks, self.results)
+        args = (worker_config(cfg), torch.get_num_threads(), console_mode(), self.tasks, self.results)
         self.workers = [context.Process(target=_serve, args=args, daemon=True) for _ in range(cfg.workers)]
         for worker in self.workers:
             worker.start()

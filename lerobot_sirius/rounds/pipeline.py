@@ -15,14 +15,13 @@ same deployment data.
 
 from __future__ import annotations
 
-import multiprocessing
 import shutil
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from lerobot_sirius.console import inherit_console
+from lerobot_sirius.console import console_mode, inherit_console
 from lerobot_sirius.data.memory_store import merge_rounds
 from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.data.workload import workload
@@ -42,15 +41,16 @@ from lerobot_sirius.rounds.risk_stage import risk_stage
 from lerobot_sirius.stopping import EXIT_CODES, Interrupted, worker_signals
 from lerobot_sirius.viz.figure import save_timeline_figure
 from lerobot_sirius.viz.session import VizConfig, visualize
+from lerobot_sirius.workers import worker_context
 
 # Seconds a worker may take to stop after SIGTERM before it is killed.
 WORKER_STOP_S = 8.0
 
 
-def _stage_worker(fn: Callable, args: tuple) -> None:
-    """A spawned stage: the parent's console, SIGINT left to the parent; an interruption exits with its
-    code, quietly."""
-    inherit_console()
+def _stage_worker(fn: Callable, args: tuple, console: str) -> None:
+    """A stage in a worker process: the parent's ``console``, SIGINT left to the parent; an
+    interruption exits with its code, quietly."""
+    inherit_console(console)
     worker_signals()
     try:
         fn(*args)
@@ -59,14 +59,16 @@ def _stage_worker(fn: Callable, args: tuple) -> None:
 
 
 def run_in_parallel(jobs: list[tuple[Callable, tuple]]) -> None:
-    """Run each ``(function, args)`` in its own spawned process; fail if any of them fails.
+    """Run each ``(function, args)`` in its own worker process; fail if any of them fails.
 
     If this process is interrupted, the workers get SIGTERM (they stop at their next safe point,
     the recorder after its current step) and are killed if they have not ended within
     ``WORKER_STOP_S``.
     """
-    context = multiprocessing.get_context("spawn")
-    procs = [context.Process(target=_stage_worker, args=job, name=job[0].__name__) for job in jobs]
+    context, console = worker_context(), console_mode()
+    procs = [
+        context.Process(target=_stage_worker, args=(*job, console), name=job[0].__name__) for job in jobs
+    ]
     for p in procs:
         p.start()
     try:

@@ -8,7 +8,6 @@ exactly the finished stages and an unfinished one resumes from its own outputs. 
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import sys
 import time
@@ -23,6 +22,7 @@ from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import run_stage
 from lerobot_sirius.study.plan import Stage, StudyLayout
 from lerobot_sirius.study.report import commit, machine
+from lerobot_sirius.workers import worker_context
 
 
 def run_logged(cfg: StudyConfig, stage: Stage) -> int:
@@ -62,7 +62,7 @@ class LocalLauncher:
     def __init__(self, cfg: StudyConfig):
         self.cfg = cfg
         self.capacity: int | None = cfg.jobs
-        self.context = multiprocessing.get_context("spawn")
+        self.context = worker_context()
         self.running: dict = {}
 
     def start(self, stage: Stage) -> None:
