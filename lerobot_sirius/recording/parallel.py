@@ -1,10 +1,10 @@
 """Simulated recording on several worker processes, saved exactly as a one-worker session saves it.
 
 Attempt ``a`` of a session resets the world, the operator and the policy with seed ``--seed + a``
-whichever process runs it, so its frames depend on its seed only. With ``--workers=N``, N spawned
-workers each hold a session of their own (robot, simulated operator, policy) and run the next
-attempts ahead of the parent, one each; the parent takes their results in attempt order, puts each
-attempt's frames into the round dataset's buffer and applies the rules of
+whichever process runs it, so its frames depend on its seed only. With ``--workers=N``, N worker
+processes (``workers.worker_context``) each hold a session of their own (robot, simulated operator,
+policy) and run the next attempts ahead of the parent, one each; the parent takes their results in
+attempt order, puts each attempt's frames into the round dataset's buffer and applies the rules of
 :func:`~lerobot_sirius.recording.loop.record_episodes` to it (drop a failed attempt, log it, stop at
 ``--dataset.num_episodes``, at ``--stop.intv_frames`` or after too many failures). Attempts finished
 past the stopping point are thrown away. The dataset and the outcomes log are therefore the same for
@@ -89,7 +89,7 @@ def _serve(cfg: RecordConfig, torch_threads: int, console: str, tasks: Queue, re
 
 
 class AttemptPool:
-    """Spawned workers that run the attempts from the parent's current one on, one per worker."""
+    """Worker processes that run the attempts from the parent's current one on, one per worker."""
 
     def __init__(self, cfg: RecordConfig, first: int):
         context = worker_context()

@@ -1,4 +1,4 @@
-"""The local launcher: a study's stages, ``--jobs`` at a time, each in its own spawned process.
+"""The local launcher: a study's stages, ``--jobs`` at a time, each in its own worker process.
 
 Each stage writes its own log; its marker (``<output_dir>/stages/<name>.json``, with the commit of the
 code that ran it) is written by the stage's process once the job has returned, so a rerun skips
@@ -57,7 +57,7 @@ def _worker(cfg: StudyConfig, stage: Stage) -> None:
 
 
 class LocalLauncher:
-    """Stages in spawned processes on this machine, ``cfg.jobs`` at a time."""
+    """Stages in worker processes on this machine, ``cfg.jobs`` at a time."""
 
     def __init__(self, cfg: StudyConfig):
         self.cfg = cfg
