@@ -29,7 +29,7 @@ from lerobot_sirius.experts.style import ExpertStyleConfig
 from lerobot_sirius.policy_loading import check_policy_path
 from lerobot_sirius.ray_session import RayConfig, ray_session, wait_any
 from lerobot_sirius.references import PolicyRef
-from lerobot_sirius.stopping import worker_signals
+from lerobot_sirius.stopping import pool_worker_signals
 from lerobot_sirius.workers import worker_context
 
 EXPERT = "expert"
@@ -152,10 +152,11 @@ def _init_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
 
 
 def _init_pool_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs, console: str) -> None:
-    """A pool worker: the parent's ``console`` and Ctrl-C handling (it stops the pool); then build env
-    and actor (robosuite's import-time notes come after the console is set up, so they are dropped)."""
+    """A pool worker: the parent's ``console`` and a pool worker's signal handling (the parent stops
+    the pool); then build env and actor (robosuite's import-time notes come after the console is set
+    up, so they are dropped)."""
     inherit_console(console)
-    worker_signals()
+    pool_worker_signals()
     _init_worker(env_cfg, policy)
 
 

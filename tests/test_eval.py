@@ -1,6 +1,12 @@
 """``lerobot-sirius eval``: expert and pretrained-policy evaluation, JSON shape, confidence interval."""
 
 import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -108,3 +114,42 @@ def test_wilson_interval_bounds():
 def test_python_entry_point_matches_cli_seeds():
     result = evaluate("Lift", n_episodes=1, n_workers=1, seed=10)
     assert result["episodes"][0]["seed"] == 10 and result["episodes"][0]["success"]
+
+
+def group_gone(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_mid_episode_stops_a_two_worker_eval_and_leaves_no_process(tmp_path, sig):
+    """The signal lands while both pool workers run an episode (one has already finished): SIGINT to
+    the whole process group, as a terminal's Ctrl-C sends it, SIGTERM to the command alone, as ``kill``
+    or a study stopping its stages sends it. The command prints one line and exits with the signal's
+    code, and its fork server and workers are gone."""
+    argv = ["eval", "--policy.type=expert", "--env.task=Lift", "--eval.n_episodes=40", "--eval.n_workers=2"]
+    stderr = tmp_path / "stderr"
+    env = {**os.environ, "MUJOCO_GL": "osmesa"}
+    with open(stderr, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "lerobot_sirius", *argv], stdout=subprocess.DEVNULL,
+                                stderr=err, start_new_session=True, env=env)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 180
+        while not re.search(r" [1-9]\d*/40 ", stderr.read_text()):
+            assert proc.poll() is None and time.monotonic() < deadline, stderr.read_text()[-1500:]
+            time.sleep(0.05)
+        os.killpg(proc.pid, sig) if sig == signal.SIGINT else os.kill(proc.pid, sig)
+        code = proc.wait(timeout=30)
+        gone = time.monotonic() + 10
+        while not group_gone(proc.pid) and time.monotonic() < gone:
+            time.sleep(0.1)
+        last = stderr.read_text().strip().splitlines()[-1]
+        assert code == {signal.SIGTERM: 143, signal.SIGINT: 130}[sig], stderr.read_text()[-1500:]
+        assert last == f"lerobot-sirius eval: stopped by {sig.name}; run the same command again to resume"
+        assert group_gone(proc.pid)
+    finally:
+        if not group_gone(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)
