@@ -1,6 +1,11 @@
 """The ``iql`` policy: rewards from the labels, what it learns on data whose rewards favour one action,
 and saving / loading through LeRobot's factory."""
 
+import json
+import runpy
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -138,3 +143,41 @@ def test_rewards_follow_the_relabelled_preintv_window(tmp_path):
     np.testing.assert_array_equal(rewards[None][:, 15:30], -0.25)
     np.testing.assert_array_equal(rewards[30][:, :30], -0.25)
     np.testing.assert_array_equal(rewards[30][:, 30:], 0.25)
+
+
+def trained_run(run, beta: float, steps: int):
+    """An iql rounds-run layout: ``memory/round_000`` (the rewarded dataset) and pi_1 trained on it."""
+    root = rewarded_dataset(run / "memory" / "round_000")
+    config = IQLConfig(device="cpu", push_to_hub=False, hidden_dims=[64, 64], optimizer_lr=1e-3, beta=beta,
+                       reward=RewardConfig(intv=1.0, preintv=-1.0))  # fmt: skip
+    train(TrainConfig(dataset=TrainDatasetConfig(root=root), policy=config,
+                      weighting=WeightingConfig(scheme="uniform"), output_dir=run / "policies" / "policy_001",
+                      steps=steps, batch_size=64, save_freq=steps, log_freq=steps))  # fmt: skip
+
+
+def iql_weights(run, out, monkeypatch, capsys) -> dict:
+    """``python scripts/iql_weights.py RUN --json OUT`` (run in this process): its table and its JSON."""
+    script = Path(__file__).resolve().parents[1] / "scripts" / "iql_weights.py"
+    monkeypatch.setattr(sys, "argv", [str(script), str(run), "--json", str(out)])
+    runpy.run_path(str(script), run_name="__main__")
+    return {"printed": capsys.readouterr().out, **json.loads(out.read_text())}
+
+
+def test_the_weights_script_shows_the_weights_favouring_the_rewarded_class(tmp_path, monkeypatch, capsys):
+    """Where the rewards favour INTV's action, the weights give INTV more than its share of the frames
+    and PREINTV less; with beta 0 every weight is 1, so each class's weight share is its frame share."""
+    shares = {"robot": 0.375, "preintv": 0.375, "intv": 0.25}
+    for beta, steps in ((3.0, 400), (0.0, 2)):
+        trained_run(tmp_path / f"beta_{beta}", beta, steps)
+        report = iql_weights(tmp_path / f"beta_{beta}", tmp_path / f"beta_{beta}.json", monkeypatch, capsys)
+        (row,) = report["policies"]
+        classes = row["classes"]
+        assert row["policy"] == "pi_1" and row["frames"] == 240 and "pi_1" in report["printed"]
+        assert {name: c["frame_share"] for name, c in classes.items()} == shares
+        assert sum(c["weight_share"] for c in classes.values()) == pytest.approx(1.0)
+        if beta:
+            assert classes["intv"]["weight_share"] > 0.25 and classes["preintv"]["weight_share"] < 0.375
+            assert classes["intv"]["median_advantage"] > classes["preintv"]["median_advantage"]
+        else:
+            assert row["ess_over_n"] == pytest.approx(1.0) and row["weight_max"] == 1.0
+            assert all(c["weight_share"] == pytest.approx(c["frame_share"]) for c in classes.values())
