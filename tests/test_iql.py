@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from lerobot.configs.policies import PreTrainedConfig
+from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import get_policy_class, make_pre_post_processors
 
 from lerobot_sirius.cli import main
@@ -181,3 +182,16 @@ def test_the_weights_script_shows_the_weights_favouring_the_rewarded_class(tmp_p
         else:
             assert row["ess_over_n"] == pytest.approx(1.0) and row["weight_max"] == 1.0
             assert all(c["weight_share"] == pytest.approx(c["frame_share"]) for c in classes.values())
+
+
+def test_the_actor_has_a_relu_after_every_hidden_layer_as_robomimics_gmm_actor():
+    """``hidden_dims`` [32, 16] is two hidden layers, each with its ReLU, before the GMM head (a linear
+    last layer would fold into the head's own linear map)."""
+    state = {"observation.state": PolicyFeature(type=FeatureType.STATE, shape=(STATE,))}
+    action = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(ACTION,))}
+    config = IQLConfig(device="cpu", hidden_dims=[32, 16], input_features=state, output_features=action)
+    policy = get_policy_class("iql")(config)
+    widths = [m.out_features for m in policy.actor.modules() if isinstance(m, torch.nn.Linear)]
+    features = policy.actor(torch.randn(256, STATE) * 10)
+    assert widths == [32, 16] and features.shape == (256, 16) and bool((features >= 0).all())
+    assert bool((features == 0).any()) and policy.actor_head.linear.in_features == 16

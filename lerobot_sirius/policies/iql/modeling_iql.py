@@ -12,7 +12,8 @@ reaches its own networks because the other terms are detached:
 The target Qs (``Q'``) follow Q1 and Q2 by Polyak averaging in ``update``, which LeRobot's training
 loop calls after every optimizer step. Observations are encoded as ``bc_rnn`` encodes them (low-dim
 features as they are, a ResNet-18 + spatial-softmax trunk per camera), one shared encoder for all
-networks. At run time the actor's mixture gives the action, as ``bc_rnn``'s does.
+networks. The actor is ``hidden_dims`` ReLU layers and a GMM head, Q1, Q2 and V the same layers and a
+linear output. At run time the actor's mixture gives the action, as ``bc_rnn``'s does.
 """
 
 from __future__ import annotations
@@ -35,12 +36,18 @@ from lerobot_sirius.policies.bc_rnn.modeling_bc_rnn import (
 from lerobot_sirius.policies.iql.configuration_iql import IQLConfig
 
 
-def mlp(in_dim: int, hidden: list[int], out_dim: int) -> nn.Sequential:
+def hidden_layers(in_dim: int, hidden: list[int]) -> list[nn.Module]:
+    """A linear layer and a ReLU per width of ``hidden``."""
     layers: list[nn.Module] = []
     for width in hidden:
         layers += [nn.Linear(in_dim, width), nn.ReLU()]
         in_dim = width
-    return nn.Sequential(*layers, nn.Linear(in_dim, out_dim))
+    return layers
+
+
+def mlp(in_dim: int, hidden: list[int], out_dim: int) -> nn.Sequential:
+    """Hidden layers, then a linear output (the Q and V networks)."""
+    return nn.Sequential(*hidden_layers(in_dim, hidden), nn.Linear(hidden[-1] if hidden else in_dim, out_dim))
 
 
 class IQLPolicy(PreTrainedPolicy):
@@ -69,7 +76,9 @@ class IQLPolicy(PreTrainedPolicy):
         state_dim += config.image_feature_dim * len(self.image_keys)
         action_dim = config.action_feature.shape[0]
         hidden = list(config.hidden_dims)
-        self.actor = mlp(state_dim, hidden[:-1], hidden[-1])
+        # Every hidden layer ends in a ReLU, the last one too, as in robomimic's GMM actor: a linear
+        # last layer would fold into the head's linear map and leave one hidden layer fewer.
+        self.actor = nn.Sequential(*hidden_layers(state_dim, hidden))
         self.actor_head = GMMHead(hidden[-1], action_dim, config.gmm_num_modes, config.gmm_min_std)
         self.q = nn.ModuleList([mlp(state_dim + action_dim, hidden, 1) for _ in range(2)])
         self.q_target = copy.deepcopy(self.q).requires_grad_(False)
