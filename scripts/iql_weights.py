@@ -7,7 +7,7 @@ max_weight)``, with the checkpoint's target Qs and V. Prints, per policy, the ra
 of the advantage, the largest weight and the share of frames at the clip, the effective sample size
 of the weights over the number of frames, and per class its share of the frames against its share of
 the total weight (the two are equal when the weights do not tell the classes apart).
-docs/results.md, "Why IQL falls behind", reads it.
+docs/results.md, "Why IQL fell behind", reads it.
 
     python scripts/iql_weights.py outputs/study/study_cpu_converged/runs/iql_seed_0 \\
         --json outputs/iql_weights_seed_0.json
