@@ -13,6 +13,7 @@ import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import make_pre_post_processors
+from process_groups import group_gone
 
 from lerobot_sirius.cli import main as cli_main
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
@@ -114,14 +115,6 @@ def test_wilson_interval_bounds():
 def test_python_entry_point_matches_cli_seeds():
     result = evaluate("Lift", n_episodes=1, n_workers=1, seed=10)
     assert result["episodes"][0]["seed"] == 10 and result["episodes"][0]["success"]
-
-
-def group_gone(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])

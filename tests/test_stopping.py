@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from process_groups import group_gone
 
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.round_dataset import read_episodes
@@ -84,14 +85,6 @@ MOMENTS: dict[str, Moment] = {
 
 # The stages SIGKILL interrupts: those that write files while they run (round datasets, checkpoints).
 KILL_MOMENTS = ("warm start", "training", "deployment")
-
-
-def group_gone(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 def interrupt_at(out: Path, moment: str, sig: signal.Signals) -> dict:
