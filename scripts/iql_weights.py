@@ -37,28 +37,22 @@ from lerobot_sirius.formatting import format_table
 from lerobot_sirius.policies.iql.modeling_iql import IQLPolicy
 
 
-def next_frames(episode_index: np.ndarray) -> np.ndarray:
-    """Row of each frame's next state: the next row, or the frame itself at an episode's end (as the
-    training windows pad it)."""
-    rows = np.arange(episode_index.size)
-    following = np.minimum(rows + 1, rows.size - 1)
-    return np.where(episode_index[following] == episode_index, following, rows)
-
-
-def frame_weights(policy: IQLPolicy, checkpoint: Path, memory: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(V, Q' - V) of every frame of ``memory`` under ``policy``, in ``index`` order."""
-    keys = policy.low_dim_keys
+def frame_weights(
+    policy: IQLPolicy, checkpoint: Path, memory: Path
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """V, the advantage Q' - V and the actor's weight of every frame of ``memory``, in ``index`` order."""
     if policy.image_keys:
         raise SystemExit(f"{checkpoint}: only low-dim IQL policies are supported (it has cameras)")
+    keys = [*policy.low_dim_keys, ACTION]
     pre, _ = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
-    columns = read_columns(memory, [*keys, ACTION])
-    values = {k: torch.from_numpy(np.stack(columns[k]).astype(np.float32)) for k in [*keys, ACTION]}
-    batch = pre(dict(values))
+    columns = read_columns(memory, keys)
+    batch = pre({k: torch.from_numpy(np.stack(columns[k]).astype(np.float32)) for k in keys})
     with torch.no_grad():
         state = policy.encode(batch)
-        q = policy.q_values(policy.q_target, state, batch[ACTION])
         v = policy.v(state).squeeze(-1)
-    return v.numpy(), (q - v).numpy()
+        advantage = policy.q_values(policy.q_target, state, batch[ACTION]) - v
+        weight = policy.actor_weight(advantage)
+    return v.numpy(), advantage.numpy(), weight.numpy()
 
 
 def policy_row(run: Path, k: int) -> dict:
@@ -66,9 +60,7 @@ def policy_row(run: Path, k: int) -> dict:
     checkpoint = run / "policies" / f"policy_{k:03d}" / "checkpoints" / "last" / PRETRAINED_MODEL_DIR
     memory = run / "memory" / f"round_{k - 1:03d}"
     policy = IQLPolicy.from_pretrained(str(checkpoint)).eval()
-    v, advantage = frame_weights(policy, checkpoint, memory)
-    cfg = policy.config
-    weight = np.minimum(np.exp(cfg.beta * advantage), cfg.max_weight)
+    v, advantage, weight = frame_weights(policy, checkpoint, memory)
     labels = read_labels(memory)
     classes = {}
     for data_class in DataClass:
@@ -91,7 +83,7 @@ def policy_row(run: Path, k: int) -> dict:
         "advantage_median": float(np.median(advantage)),
         "advantage_p95": float(np.percentile(advantage, 95)),
         "weight_max": float(weight.max()),
-        "clipped_share": float(np.mean(weight >= cfg.max_weight)),
+        "clipped_share": float(np.mean(weight >= policy.config.max_weight)),
         "ess_over_n": float(weight.sum() ** 2 / np.square(weight).sum() / weight.size),
         "classes": classes,
     }

@@ -115,12 +115,17 @@ class IQLPolicy(PreTrainedPolicy):
         target = reward + cfg.discount * next_v
         both = torch.cat([state, action], dim=-1)
         q_loss = sum(((net(both).squeeze(-1) - target) ** 2).mean() for net in self.q)
-        weight = torch.exp(cfg.beta * gap.detach()).clamp(max=cfg.max_weight)
+        weight = self.actor_weight(gap.detach())
         log_prob = gmm_log_prob(self.actor_head(self.actor(state)), action)
         actor_loss = -(weight * log_prob).mean()
         parts = {"value_loss": value_loss, "q_loss": q_loss, "actor_loss": actor_loss, "mean_v": v.mean()}
         info = {name: float(part.detach()) for name, part in parts.items()}
         return value_loss + q_loss + actor_loss, info
+
+    def actor_weight(self, advantage: Tensor) -> Tensor:
+        """What the actor loss multiplies a transition's log-likelihood by: ``exp(beta * (Q' - V))``,
+        clipped at ``max_weight``."""
+        return torch.exp(self.config.beta * advantage).clamp(max=self.config.max_weight)
 
     def update(self) -> None:
         """Polyak step of the target Q networks towards Q1 and Q2 (after every optimizer step)."""
