@@ -1,5 +1,6 @@
 """Test-wide settings: no network, headless rendering, one thread per process (2-core CI machine),
-ordinary CPU scheduling for the test process, and no logging to a closed capture stream."""
+each test file on one pytest-xdist process, ordinary CPU scheduling for the test process, and no
+logging to a closed capture stream."""
 
 import logging
 import os
@@ -11,6 +12,18 @@ os.environ.setdefault("MUJOCO_GL", "osmesa")
 os.environ.setdefault("PYOPENGL_PLATFORM", "osmesa")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Give every test without an ``xdist_group`` mark its file's group.
+
+    Under ``--dist=loadgroup`` (pyproject.toml) a group runs on one process, so a module fixture is
+    built once, as without xdist, and tests that share a machine-wide resource name a group of their
+    own (tests/ray_daemons.py).
+    """
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.path.name))
 
 
 @pytest.fixture(autouse=True)

@@ -3,8 +3,13 @@
 import subprocess
 import time
 
+import pytest
+
 # How long a finished command's Ray shutdown may take to end its daemons.
 SHUTDOWN_S = 15
+# ray_daemons() sees every Ray daemon on the machine, so the test files that start Ray mark
+# themselves with this: pytest-xdist runs them on one process, one test after the other.
+ONE_AT_A_TIME = pytest.mark.xdist_group("ray")
 
 
 def ray_daemons() -> set[str]:

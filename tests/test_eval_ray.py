@@ -7,7 +7,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ray_daemons import left_running, ray_daemons
+from ray_daemons import ONE_AT_A_TIME, left_running, ray_daemons
+
+pytestmark = ONE_AT_A_TIME
 
 ENV = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
 # The expert's style is drawn from each trial's seed, so the trials differ in length.

@@ -12,12 +12,14 @@ import time
 from pathlib import Path
 
 import pytest
-from ray_daemons import left_running, ray_daemons
+from ray_daemons import ONE_AT_A_TIME, left_running, ray_daemons
 
 from lerobot_sirius.cli import main
 from lerobot_sirius.commands.study import parse_args
 from lerobot_sirius.study.plan import build_plan
 from lerobot_sirius.study.ray_launcher import on_node, stage_resources
+
+pytestmark = ONE_AT_A_TIME
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "study_tiny.yaml"
