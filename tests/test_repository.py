@@ -1,5 +1,6 @@
 """A fresh clone is usable as the README says: nothing machine-specific is tracked, set-up can start."""
 
+import importlib
 import os
 import re
 import shlex
@@ -68,3 +69,17 @@ def test_every_test_ci_leaves_out_under_lerobot_07_exists():
             assert re.search(rf"^def {re.escape(test)}\(", (REPO / path).read_text(), re.M), (
                 f".ci/run names {name}, which does not exist"
             )
+
+
+def test_every_test_file_that_uses_ray_daemons_runs_with_the_other_ray_files():
+    """Its check sees every Ray daemon on the machine, so a Ray test on another pytest-xdist process
+    at the same moment would count as a daemon left behind (tests/ray_daemons.py, ``ONE_AT_A_TIME``)."""
+    tests = sorted((REPO / "tests").glob("test_*.py"))
+    users = [path for path in tests if "\nfrom ray_daemons import" in path.read_text()]
+    assert len(users) >= 2
+    for path in users:
+        module = importlib.import_module(path.stem)
+        marks = getattr(module, "pytestmark", [])
+        marks = marks if isinstance(marks, list) else [marks]
+        groups = [m.args for m in marks if m.name == "xdist_group"]
+        assert groups == [("ray",)], f"{path.name}: uses ray_daemons without pytestmark = ONE_AT_A_TIME"
