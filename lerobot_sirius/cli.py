@@ -26,7 +26,8 @@ COMMANDS: dict[str, str] = {
     "viz": "rerun: intervention timelines, workload per round, rollout playback",
     "push": "push a round/memory dataset or a trained policy to a hub",
     "pull": "pull a dataset or a policy from a hub into a local root",
-    "import": "turn a dataset recorded with lerobot-record into round-0 demonstrations",
+    "import": "turn a lerobot-record dataset, a DAgger rollout or a robomimic HDF5 file into a round dataset",
+    "export": "write a round dataset as a robomimic HDF5 file, class labels included",
     "risk-train": "fit the help-request predictor (intervention within H frames) on round datasets",
 }
 # Commands whose module name differs from the command (``import`` is a Python keyword, ``-`` no identifier).

@@ -33,12 +33,15 @@ from lerobot_sirius.stopping import pool_worker_signals
 from lerobot_sirius.workers import worker_context
 
 EXPERT = "expert"
+# ``--policy.type=robomimic --policy.path=MODEL.pth``: a robomimic checkpoint (``robomimic_peer``).
+ROBOMIMIC = "robomimic"
 Z_95 = 1.959964  # two-sided 95 % normal quantile, for the Wilson interval
 
 
 @dataclass
 class EvalPolicyArgs(PolicyRef):
-    """Which actor to evaluate: ``--policy.type=expert`` or ``--policy.path=DIR`` (a LeRobot checkpoint)."""
+    """Which actor to evaluate: ``--policy.type=expert``, ``--policy.path=DIR`` (a LeRobot checkpoint), or
+    ``--policy.type=robomimic --policy.path=MODEL.pth`` (a robomimic checkpoint)."""
 
     type: str | None = None
     # The expert's per-episode style ranges (``--policy.style.action_noise='[0.3,0.3]'`` makes it weaker).
@@ -127,7 +130,15 @@ class PolicyActor:
 
 
 def check_policy(policy: EvalPolicyArgs) -> None:
-    """One of ``--policy.type=expert`` or ``--policy.path=DIR`` (an existing directory) is required."""
+    """One of ``--policy.type=expert``, ``--policy.path=DIR`` (an existing directory) or a robomimic
+    checkpoint file is required."""
+    if policy.type == ROBOMIMIC:
+        if policy.path is None or not Path(policy.path).is_file():
+            raise SiriusDataError(
+                f"--policy.type=robomimic needs --policy.path=MODEL.pth, a robomimic checkpoint file "
+                f"(got {policy.path})"
+            )
+        return
     if policy.path is None and policy.type != EXPERT:
         raise SiriusDataError("eval needs --policy.path=DIR (a pretrained policy) or --policy.type=expert")
     if policy.path is not None:
@@ -135,6 +146,10 @@ def check_policy(policy: EvalPolicyArgs) -> None:
 
 
 def make_actor(task: str, policy: EvalPolicyArgs) -> Actor:
+    if policy.type == ROBOMIMIC:
+        from lerobot_sirius.robomimic_peer import RobomimicActor
+
+        return RobomimicActor(Path(policy.path), policy.device)
     if policy.path is None:
         return ExpertActor(task, policy.style)
     return PolicyActor(Path(policy.path), policy.device)
