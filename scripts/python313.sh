@@ -48,8 +48,17 @@ work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 chmod 755 "$work"  # apt downloads as its own user
 mkdir -p "$work/lists/partial"
-echo "deb-src [signed-by=/usr/share/keyrings/debian-archive-keyring.gpg] http://deb.debian.org/debian trixie main" \
-  >"$work/trixie.list"
+# The machine's own Debian mirror (the first archive apt knows whose release is Debian's main one, not
+# its security archive): every Debian mirror carries trixie's sources too.
+mirror=$(apt-cache policy 2>/dev/null | awk '
+  $1 ~ /^[0-9]+$/ && $2 ~ /^(https?|file):/ { uri = $2; next }
+  $1 == "release" && uri != "" && /o=Debian,/ && /l=Debian,/ { print uri; exit }
+  { uri = "" }')
+if [ -z "$mirror" ]; then
+  echo "python313.sh: apt knows no Debian archive (apt-cache policy) to fetch python3.13's source from; install Python >= 3.12" >&2
+  exit 1
+fi
+echo "deb-src [signed-by=/usr/share/keyrings/debian-archive-keyring.gpg] $mirror trixie main" >"$work/trixie.list"
 apt_options=(-o "Dir::Etc::sourcelist=$work/trixie.list" -o "Dir::Etc::sourceparts=-"
   -o "Dir::State::Lists=$work/lists" -o "APT::Get::List-Cleanup=0")
 echo "python313.sh: fetching Debian 13's python3.13 source package" >&2

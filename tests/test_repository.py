@@ -83,3 +83,29 @@ def test_every_test_file_that_uses_ray_daemons_runs_with_the_other_ray_files():
         marks = marks if isinstance(marks, list) else [marks]
         groups = [m.args for m in marks if m.name == "xdist_group"]
         assert groups == [("ray",)], f"{path.name}: uses ray_daemons without pytestmark = ONE_AT_A_TIME"
+
+
+# Package registries and their mirrors: a machine takes these from its own configuration (pip.conf,
+# apt's sources), so none may be written into the repository.
+REGISTRY_HOST = re.compile(
+    r"\b(?:deb|ftp(?:\.[a-z]{2})?|security|snapshot)\.debian\.org\b|\barchive\.ubuntu\.com\b"
+    r"|\b(?:test\.)?pypi\.(?:org|python\.org)\b|\bfiles\.pythonhosted\.org\b|\bdownload\.pytorch\.org\b"
+    r"|\bregistry\.(?:npmjs\.org|yarnpkg\.com)\b|\b(?:conda|repo)\.anaconda\.(?:org|com)\b"
+)
+
+
+def test_no_package_registry_or_mirror_host_is_written_in_the_repository():
+    tracked = subprocess.run(
+        ["git", "ls-files", "-z"], cwd=REPO, capture_output=True, text=True, check=True
+    ).stdout.split("\0")
+    found = []
+    for name in filter(None, tracked):
+        path = REPO / name
+        if path == Path(__file__).resolve() or not path.is_file():
+            continue
+        try:
+            text = path.read_text()
+        except UnicodeDecodeError:
+            continue
+        found += [f"{name}: {m.group(0)}" for m in REGISTRY_HOST.finditer(text)]
+    assert not found, f"registry hosts in tracked files: {found}"
