@@ -13,6 +13,8 @@ Needs the ``robomimic`` extra (``pip install 'lerobot-sirius[robomimic]'``).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import subprocess
@@ -149,15 +151,19 @@ class RobomimicActor:
     """A robomimic checkpoint acting in a ``RobosuiteEnv`` through the export's observation layout."""
 
     def __init__(self, path: Path, device: str = "cpu"):
-        require_robomimic()
-        import robomimic.utils.file_utils as file_utils
         import torch
 
         from lerobot_sirius.data.robomimic_hdf5 import obs_layout
         from lerobot_sirius.envs.robosuite_env import dataset_features
 
         torch.set_num_threads(1)
-        self.policy, checkpoint = file_utils.policy_from_checkpoint(ckpt_path=str(path), device=device)
+        # robomimic prints a macro-file warning when imported and its observation modalities while
+        # loading, on stdout; what eval prints there is ours (its table, its JSON).
+        with contextlib.redirect_stdout(io.StringIO()):
+            require_robomimic()
+            import robomimic.utils.file_utils as file_utils
+
+            self.policy, checkpoint = file_utils.policy_from_checkpoint(ckpt_path=str(path), device=device)
         env_meta = checkpoint.get("env_metadata", {})
         self.layout = obs_layout(dataset_features(env_meta.get("env_name", "NutAssemblySquare")))
         self.keys = list(checkpoint["shape_metadata"]["all_obs_keys"])

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 from lerobot.datasets.lerobot_dataset import LeRobotDataset, LeRobotDatasetMetadata
+from lerobot.utils.utils import SuppressProgressBars
+from tqdm import tqdm
 
 from lerobot_sirius.action_space import ACTION_NAMES
 from lerobot_sirius.compat import DEFAULT_FEATURES
@@ -68,6 +70,15 @@ TO_REFERENCE: dict[int, int] = {int(ours): ref for ref, ours in REFERENCE_CODES.
 WHO_ACTED = {**TO_REFERENCE, int(DataClass.PREINTV): TO_REFERENCE[int(DataClass.ROBOT)]}
 
 Layout = dict[str, list[tuple[str, int]]]
+
+
+def h5py_module():
+    """h5py (the ``robomimic`` extra), or a one-line error naming the extra."""
+    try:
+        import h5py
+    except ImportError as err:
+        raise SiriusDataError("robomimic files need h5py: pip install 'lerobot-sirius[robomimic]'") from err
+    return h5py
 
 
 @dataclass
@@ -145,8 +156,7 @@ def _camera_columns(root: Path, repo_id: str, keys: list[str]) -> dict[str, np.n
 
 def export_robomimic(root: Path, output: Path, repo_id: str | None = None) -> ExportSummary:
     """Write the round dataset at ``root`` to ``output`` in robomimic's layout, labels included."""
-    import h5py
-
+    h5py = h5py_module()
     if output.exists():
         raise SiriusDataError(f"--output={output} already exists; choose another file")
     info = load_info(root)
@@ -158,10 +168,9 @@ def export_robomimic(root: Path, output: Path, repo_id: str | None = None) -> Ex
     extras = _extras(features)
     low_dim = [n for n in layout if n not in cameras]
     present = [c for c in OUTCOME_COLUMNS if c in features]
-    cols = read_columns(
-        root,
-        ["episode_index", "task_index", "action", CLASS_FEATURE, ROUND_FEATURE, *low_dim, *present, *extras],
-    )
+    labels = [CLASS_FEATURE, ROUND_FEATURE] if ROUND_FEATURE in features else [CLASS_FEATURE]
+    cols = read_columns(root, ["episode_index", "task_index", "action", *labels, *low_dim, *present, *extras])
+    cols.setdefault(ROUND_FEATURE, np.zeros(len(cols["index"]), dtype=np.int64))
     repo_id = repo_id or local_repo_id(root)
     cols.update(_camera_columns(root, repo_id, cameras))
     tasks = _task_names(root, repo_id)
@@ -171,21 +180,25 @@ def export_robomimic(root: Path, output: Path, repo_id: str | None = None) -> Ex
     output.parent.mkdir(parents=True, exist_ok=True)
     partial = output.with_name(output.name + ".partial")
     obs_keys: list[str] = [key for parts in layout.values() for key, _ in parts]
-    with h5py.File(partial, "w") as f:
-        data = f.create_group("data")
-        rounds: dict[int, list[str]] = {}
-        for i, episode in enumerate(np.unique(episodes)):
-            rows = np.flatnonzero(episodes == episode)
-            name = f"demo_{i}"
-            demo = data.create_group(name)
-            _write_demo(demo, cols, rows, layout, present, extras)
-            demo.attrs[TASK_ATTR] = tasks[int(np.asarray(cols["task_index"])[rows[0]])]
-            rounds.setdefault(int(np.asarray(cols[ROUND_FEATURE]).reshape(-1)[rows[0]]), []).append(name)
-        data.attrs["total"] = int(episodes.size)
-        data.attrs["env_args"] = json.dumps(robomimic_env_args(first_task, info["fps"]))
-        data.attrs[LAYOUT_ATTR] = json.dumps(attrs)
-        for round_index, names in sorted(rounds.items()):
-            f.create_dataset(f"mask/round_{round_index}", data=np.array(names, dtype="S"))
+    try:
+        with h5py.File(partial, "w") as f:
+            data = f.create_group("data")
+            rounds: dict[int, list[str]] = {}
+            for i, episode in enumerate(np.unique(episodes)):
+                rows = np.flatnonzero(episodes == episode)
+                name = f"demo_{i}"
+                demo = data.create_group(name)
+                _write_demo(demo, cols, rows, layout, present, extras)
+                demo.attrs[TASK_ATTR] = tasks[int(np.asarray(cols["task_index"])[rows[0]])]
+                rounds.setdefault(int(np.asarray(cols[ROUND_FEATURE]).reshape(-1)[rows[0]]), []).append(name)
+            data.attrs["total"] = int(episodes.size)
+            data.attrs["env_args"] = json.dumps(robomimic_env_args(first_task, info["fps"]))
+            data.attrs[LAYOUT_ATTR] = json.dumps(attrs)
+            for round_index, names in sorted(rounds.items()):
+                f.create_dataset(f"mask/round_{round_index}", data=np.array(names, dtype="S"))
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
     partial.rename(output)
     return ExportSummary(output, len(np.unique(episodes)), int(episodes.size), obs_keys)
 
@@ -200,7 +213,7 @@ def _write_demo(
 ) -> None:
     """One episode's datasets: obs, next_obs (the next frame's, the last repeated), actions, labels."""
     observation = {feature: np.asarray(cols[feature])[rows] for feature in layout}
-    following = np.r_[rows[1:] - rows[0], rows.size - 1]
+    following = np.minimum(np.arange(rows.size) + 1, rows.size - 1)
     for key, value in split_observation(observation, layout).items():
         demo.create_dataset(f"obs/{key}", data=value)
         demo.create_dataset(f"next_obs/{key}", data=value[following])
@@ -346,8 +359,7 @@ def open_robomimic(
     path: Path, filter_key: str | None, obs_keys: list[str] | None, video: bool
 ) -> RobomimicFile:
     """Check ``path`` and read what an import needs, with a one-line error for what is wrong."""
-    import h5py
-
+    h5py = h5py_module()
     if not path.is_file():
         raise SiriusDataError(f"--input={path}: no such file")
     if not h5py.is_hdf5(path):
@@ -450,29 +462,35 @@ def import_robomimic(
     The dataset is written beside ``output`` and moved there once complete, so an interrupted import
     leaves nothing at ``output``.
     """
-    import h5py
-
+    h5py = h5py_module()
     if output.exists():
         raise SiriusDataError(f"--output.root={output} already exists; choose another folder")
     source = open_robomimic(path, filter_key, obs_keys, video)
     if round_index is not None and round_index != 0 and not source.labelled:
         raise _fail(path, f"--round={round_index}: the file has no intervention labels; demos are round 0")
     default_task = TASK_DESCRIPTIONS.get(source.env_args.get("env_name", ""), source.env_args.get("env_name"))
+    with h5py.File(path, "r") as f:
+        labels = {name: (demo_classes(f["data"][name], path, name),
+                         demo_round(f["data"][name], round_index, source.labelled, path, name))
+                  for name in source.demos}  # fmt: skip
     partial = output.with_name(output.name + ".partial")
     shutil.rmtree(partial, ignore_errors=True)
     use_videos = any(ft["dtype"] == "video" for ft in source.features.values())
     dataset = create_round_dataset(
         output_repo_id or local_repo_id(output), partial, source.fps, source.features, use_videos=use_videos
     )
-    with h5py.File(path, "r") as f:
-        for name in source.demos:
-            demo = f["data"][name]
-            task = str(demo.attrs.get(TASK_ATTR, default_task or "robomimic"))
-            classes = demo_classes(demo, path, name)
-            r = demo_round(demo, round_index, source.labelled, path, name)
-            for frame, data_class in zip(demo_frames(demo, source, task), classes, strict=True):
-                dataset.add_frame(label_frame(frame, int(data_class), r))
-            save_episode(dataset, preintv_frames)
-    dataset.finalize()
+    try:
+        with h5py.File(path, "r") as f, SuppressProgressBars():
+            for name in tqdm(source.demos, desc="import", unit="demo", leave=False):
+                demo = f["data"][name]
+                task = str(demo.attrs.get(TASK_ATTR, default_task or "robomimic"))
+                classes, r = labels[name]
+                for frame, data_class in zip(demo_frames(demo, source, task), classes, strict=True):
+                    dataset.add_frame(label_frame(frame, int(data_class), r))
+                save_episode(dataset, preintv_frames)
+        dataset.finalize()
+    except BaseException:
+        shutil.rmtree(partial, ignore_errors=True)
+        raise
     partial.rename(output)
     return output
