@@ -345,8 +345,12 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--torch-threads", type=int, default=None,
                         help="torch threads for training (default: the quickstart's)")  # fmt: skip
-    parser.add_argument("--timing-steps", type=int, default=0,
-                        help="time every setting alone for this many steps (0: minutes from the train logs)")
+    parser.add_argument(
+        "--timing-steps",
+        type=int,
+        default=0,
+        help="time every setting alone for this many steps (0: minutes from the train logs)",
+    )
     parser.add_argument("--budget-min", type=float, default=10.0)
     parser.add_argument("--fallback-min", type=float, default=30.0)
     parser.add_argument("--only-report", action="store_true",

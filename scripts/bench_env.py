@@ -97,19 +97,42 @@ def main() -> None:
         compare_steps(args.task, CAMERAS, args.blocks, args.camera_steps, args.image_size),
     ]
     evals = [eval_throughput(args.task, args.eval_episodes, workers) for workers in (1, 2)]
-    print(format_table(
-        ["task", "cameras", "steps", "raw steps/s", "env steps/s", "overhead"],
-        [[s["task"], s["cameras"], s["steps"], s["raw_steps_per_s"], s["env_steps_per_s"],
-          f"{100 * s['overhead']:+.1f} %"] for s in steps],
-        digits=1,
-    ))
+    print(
+        format_table(
+            ["task", "cameras", "steps", "raw steps/s", "env steps/s", "overhead"],
+            [
+                [
+                    s["task"],
+                    s["cameras"],
+                    s["steps"],
+                    s["raw_steps_per_s"],
+                    s["env_steps_per_s"],
+                    f"{100 * s['overhead']:+.1f} %",
+                ]
+                for s in steps
+            ],
+            digits=1,
+        )
+    )
     print()
-    print(format_table(
-        ["task", "workers", "episodes", "success", "mean length", "wall (s)", "episodes/min"],
-        [[e["task"], e["workers"], e["episodes"], e["success_rate"], e["mean_episode_length"], e["wall_s"],
-          e["episodes_per_minute"]] for e in evals],
-        digits=2,
-    ))
+    print(
+        format_table(
+            ["task", "workers", "episodes", "success", "mean length", "wall (s)", "episodes/min"],
+            [
+                [
+                    e["task"],
+                    e["workers"],
+                    e["episodes"],
+                    e["success_rate"],
+                    e["mean_episode_length"],
+                    e["wall_s"],
+                    e["episodes_per_minute"],
+                ]
+                for e in evals
+            ],
+            digits=2,
+        )
+    )
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"steps": steps, "eval": evals}, indent=2))

@@ -30,8 +30,16 @@ TASKS = ("Lift", "NutAssemblySquare")
 
 
 def expert_eval(task: str, episodes: int, workers: int, out: Path) -> dict:
-    argv = ["eval", "--policy.type=expert", f"--env.task={task}", f"--eval.n_episodes={episodes}",
-            f"--eval.n_workers={workers}", "--eval.seed=0", f"--output={out}", "--json"]
+    argv = [
+        "eval",
+        "--policy.type=expert",
+        f"--env.task={task}",
+        f"--eval.n_episodes={episodes}",
+        f"--eval.n_workers={workers}",
+        "--eval.seed=0",
+        f"--output={out}",
+        "--json",
+    ]
     cli_main(argv)
     return json.loads(out.read_text())
 
@@ -55,9 +63,15 @@ def zero_policy_team(task: str, episodes: int) -> dict:
         successes += info["is_success"]
         takeovers += len(op.watch.takeovers)
     low, high = wilson_interval(successes, episodes)
-    return {"task": task, "episodes": episodes, "team_success_rate": successes / episodes,
-            "team_success_ci95": [low, high], "takeovers_per_episode": takeovers / episodes,
-            "operator_frame_share": operator_frames / frames, "mean_episode_length": frames / episodes}
+    return {
+        "task": task,
+        "episodes": episodes,
+        "team_success_rate": successes / episodes,
+        "team_success_ci95": [low, high],
+        "takeovers_per_episode": takeovers / episodes,
+        "operator_frame_share": operator_frames / frames,
+        "mean_episode_length": frames / episodes,
+    }
 
 
 def main() -> None:
@@ -67,25 +81,51 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=Path("outputs/bench_experts.json"))
     args = parser.parse_args()
     args.json.parent.mkdir(parents=True, exist_ok=True)
-    experts = [expert_eval(task, args.episodes, args.workers, args.json.with_suffix(f".{task}.json"))
-               for task in TASKS]
+    experts = [
+        expert_eval(task, args.episodes, args.workers, args.json.with_suffix(f".{task}.json"))
+        for task in TASKS
+    ]
     teams = [zero_policy_team(task, args.episodes) for task in TASKS]
-    print(format_table(
-        ["task", "episodes", "success", "95 % CI", "mean length", "episodes/min"],
-        [[r["task"], r["n_episodes"], r["success_rate"],
-          f"{r['success_ci95'][0]:.3f}-{r['success_ci95'][1]:.3f}", r["mean_episode_length"],
-          r["episodes_per_minute"]] for r in experts],
-    ))
+    print(
+        format_table(
+            ["task", "episodes", "success", "95 % CI", "mean length", "episodes/min"],
+            [
+                [
+                    r["task"],
+                    r["n_episodes"],
+                    r["success_rate"],
+                    f"{r['success_ci95'][0]:.3f}-{r['success_ci95'][1]:.3f}",
+                    r["mean_episode_length"],
+                    r["episodes_per_minute"],
+                ]
+                for r in experts
+            ],
+        )
+    )
     print()
-    print(format_table(
-        ["task", "episodes", "team success", "95 % CI", "takeovers/ep", "operator share", "mean length"],
-        [[t["task"], t["episodes"], t["team_success_rate"],
-          f"{t['team_success_ci95'][0]:.3f}-{t['team_success_ci95'][1]:.3f}", t["takeovers_per_episode"],
-          t["operator_frame_share"], t["mean_episode_length"]] for t in teams],
-    ))
+    print(
+        format_table(
+            ["task", "episodes", "team success", "95 % CI", "takeovers/ep", "operator share", "mean length"],
+            [
+                [
+                    t["task"],
+                    t["episodes"],
+                    t["team_success_rate"],
+                    f"{t['team_success_ci95'][0]:.3f}-{t['team_success_ci95'][1]:.3f}",
+                    t["takeovers_per_episode"],
+                    t["operator_frame_share"],
+                    t["mean_episode_length"],
+                ]
+                for t in teams
+            ],
+        )
+    )
     summary = {
-        "experts": [{k: v for k, v in r.items() if k != "episodes"} | {"failed_seeds": [
-            e["seed"] for e in r["episodes"] if not e["success"]]} for r in experts],
+        "experts": [
+            {k: v for k, v in r.items() if k != "episodes"}
+            | {"failed_seeds": [e["seed"] for e in r["episodes"] if not e["success"]]}
+            for r in experts
+        ],
         "zero_policy_team": teams,
     }
     args.json.write_text(json.dumps(summary, indent=2))

@@ -146,22 +146,25 @@ def load_outcomes(path: Path) -> list[dict]:
         held_to_end = bool(intervals) and intervals[-1][1] == record["frames"]
         if sum(b - a for a, b in intervals) != record["intv_frames"]:
             raise AssertionError(f"seed {record['seed']}: the trace's interventions are not the INTV frames")
-        episodes.append({
-            "seed": record["seed"],
-            "success": bool(record["success"]),
-            "end": record["reason"],
-            "frames": record["frames"],
-            "intv_frames": record["intv_frames"],
-            "interventions": [[a, b] for a, b in intervals],
-            "at_horizon": trace["horizon_holder"] == "operator" and held_to_end,
-            "policy": record.get("policy"),
-            "trace": trace,
-        })
+        episodes.append(
+            {
+                "seed": record["seed"],
+                "success": bool(record["success"]),
+                "end": record["reason"],
+                "frames": record["frames"],
+                "intv_frames": record["intv_frames"],
+                "interventions": [[a, b] for a, b in intervals],
+                "at_horizon": trace["horizon_holder"] == "operator" and held_to_end,
+                "policy": record.get("policy"),
+                "trace": trace,
+            }
+        )
     return episodes
 
 
-def summarise(episodes: list[dict], args: argparse.Namespace, config: SimulatedOperatorConfig,
-              wall_s: float) -> dict:
+def summarise(
+    episodes: list[dict], args: argparse.Namespace, config: SimulatedOperatorConfig, wall_s: float
+) -> dict:
     n = len(episodes)
     successes = sum(e["success"] for e in episodes)
     lengths = np.array([b - a for e in episodes for a, b in e["interventions"]])
@@ -197,23 +200,50 @@ def summarise(episodes: list[dict], args: argparse.Namespace, config: SimulatedO
 def print_table(s: dict) -> None:
     low, high = s["team_success_ci95"]
     pct = "/".join(f"{s[f'intervention_length_p{p}'] or 0:.0f}" for p in PERCENTILES)
-    print(format_table(
-        ["task", "policy", "episodes", "team success", "95 % CI", "interventions", "median len",
-         "p25/p75/p90", "max len", "at horizon", "operator share", "mean length"],
-        [[s["task"], Path(s["policy"]).name if s["policy"] not in (ZERO, RANDOM) else s["policy"],
-          s["episodes"], s["team_success_rate"], f"{low:.3f}-{high:.3f}", s["interventions"],
-          s["intervention_length_median"], pct, s["intervention_length_max"], s["interventions_at_horizon"],
-          s["operator_frame_share"], s["mean_episode_length"]]],
-        digits=3,
-    ))
+    print(
+        format_table(
+            [
+                "task",
+                "policy",
+                "episodes",
+                "team success",
+                "95 % CI",
+                "interventions",
+                "median len",
+                "p25/p75/p90",
+                "max len",
+                "at horizon",
+                "operator share",
+                "mean length",
+            ],
+            [
+                [
+                    s["task"],
+                    Path(s["policy"]).name if s["policy"] not in (ZERO, RANDOM) else s["policy"],
+                    s["episodes"],
+                    s["team_success_rate"],
+                    f"{low:.3f}-{high:.3f}",
+                    s["interventions"],
+                    s["intervention_length_median"],
+                    pct,
+                    s["intervention_length_max"],
+                    s["interventions_at_horizon"],
+                    s["operator_frame_share"],
+                    s["mean_episode_length"],
+                ]
+            ],
+            digits=3,
+        )
+    )
     print("takeover reasons:", ", ".join(f"{k} {v}" for k, v in s["takeover_reasons"].items()) or "-")
     if s["failed_seeds"]:
         print("failed seeds:", s["failed_seeds"])
 
 
 def run_episodes(args: argparse.Namespace, config: SimulatedOperatorConfig, tmp: Path) -> list[dict]:
-    env = RobosuiteEnv(task=args.task, horizon=args.horizon or TASK_HORIZONS[args.task],
-                       terminate_on_success=False)
+    env = RobosuiteEnv(
+        task=args.task, horizon=args.horizon or TASK_HORIZONS[args.task], terminate_on_success=False
+    )
     op = SimulatedOperator(config)
     op.attach(env)
     op.connect()
@@ -228,8 +258,12 @@ def run_episodes(args: argparse.Namespace, config: SimulatedOperatorConfig, tmp:
         episode = run_episode(env, op, policy, seed, args.success_hold_frames)
         episodes.append(episode)
         if not args.quiet:
-            print(f"seed {seed}: {'ok  ' if episode['success'] else 'FAIL'} {episode['frames']:>3} frames, "
-                  f"interventions {episode['interventions']}", file=sys.stderr, flush=True)
+            print(
+                f"seed {seed}: {'ok  ' if episode['success'] else 'FAIL'} {episode['frames']:>3} frames, "
+                f"interventions {episode['interventions']}",
+                file=sys.stderr,
+                flush=True,
+            )
     env.close()
     return episodes
 
@@ -256,12 +290,26 @@ def main() -> None:
     parser.add_argument("--init-seed", type=int, default=0, help="torch seed of the random policy's weights")
     parser.add_argument("--horizon", type=int, default=None, help="default: the task's (400 NutAssembly)")
     parser.add_argument("--success-hold-frames", type=int, default=5)
-    parser.add_argument("--operator", action="append", default=[], metavar="FIELD=VALUE",
-                        help="override a SimulatedOperatorConfig field (repeatable)")
-    parser.add_argument("--save-random", type=Path, default=None,
-                        help="keep the random policy in this folder (to record with it too)")
-    parser.add_argument("--from-outcomes", type=Path, default=None, metavar="JSONL",
-                        help="summarise a record session's --outcomes_log instead of running episodes")
+    parser.add_argument(
+        "--operator",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a SimulatedOperatorConfig field (repeatable)",
+    )
+    parser.add_argument(
+        "--save-random",
+        type=Path,
+        default=None,
+        help="keep the random policy in this folder (to record with it too)",
+    )
+    parser.add_argument(
+        "--from-outcomes",
+        type=Path,
+        default=None,
+        metavar="JSONL",
+        help="summarise a record session's --outcomes_log instead of running episodes",
+    )
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--quiet", action="store_true", help="no per-episode lines on stderr")
     args = parser.parse_args()

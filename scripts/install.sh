@@ -26,9 +26,10 @@ if command -v dpkg >/dev/null 2>&1; then
     if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
       echo "installing system packages: $missing"
       export DEBIAN_FRONTEND=noninteractive
-      apt-get update -qq >/dev/null
+      # CI builds Python 3.13 beside this (.ci/run), whose build packages may take apt's lock first.
+      apt-get -o DPkg::Lock::Timeout=600 update -qq >/dev/null
       # shellcheck disable=SC2086
-      apt-get install -y -qq --no-install-recommends $missing >/dev/null
+      apt-get -o DPkg::Lock::Timeout=600 install -y -qq --no-install-recommends $missing >/dev/null
     else
       echo "lerobot-sirius: please install the system packages '$missing' (sudo apt-get install $missing); until then cameras cannot render and videos decode with PyAV"
     fi

@@ -13,8 +13,14 @@ from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, setup
 
 def main(root: str, out: str, steps: int, batch_size: int, resume: bool, dump: str) -> None:
     policy = None if resume else BCRNNConfig(device="cpu", rnn_hidden_dim=8, rnn_num_layers=1)
-    cfg = TrainConfig(dataset=TrainDatasetConfig(root=Path(root)), policy=policy, output_dir=Path(out),
-                      steps=100, batch_size=batch_size, resume=resume)
+    cfg = TrainConfig(
+        dataset=TrainDatasetConfig(root=Path(root)),
+        policy=policy,
+        output_dir=Path(out),
+        steps=100,
+        batch_size=batch_size,
+        resume=resume,
+    )
     run, _, _ = setup(cfg)
     batches = iter(run.loader)
     indices = [next(batches)["index"].tolist() for _ in range(steps)]

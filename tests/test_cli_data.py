@@ -172,18 +172,33 @@ def test_import_turns_a_lerobot_record_dataset_into_round_zero_demos(tmp_path, c
         "observation.state": {"dtype": "float32", "shape": (3,), "names": None},
         "action": {"dtype": "float32", "shape": (2,), "names": None},
     }
-    recorded = LeRobotDataset.create("user/pick", fps=10, features=features, root=tmp_path / "pick",
-                                     use_videos=False)
+    recorded = LeRobotDataset.create(
+        "user/pick", fps=10, features=features, root=tmp_path / "pick", use_videos=False
+    )
     rng = np.random.default_rng(0)
     for length in (4, 6):
         for _ in range(length):
-            recorded.add_frame({"observation.state": rng.standard_normal(3).astype(np.float32),
-                                "action": rng.standard_normal(2).astype(np.float32), "task": "pick"})
+            recorded.add_frame(
+                {
+                    "observation.state": rng.standard_normal(3).astype(np.float32),
+                    "action": rng.standard_normal(2).astype(np.float32),
+                    "task": "pick",
+                }
+            )
         recorded.save_episode()
     recorded.finalize()
     out = tmp_path / "round0"
-    assert main(["import", f"--dataset.root={tmp_path / 'pick'}", "--dataset.repo_id=user/pick",
-                 f"--output.root={out}"]) == 0
+    assert (
+        main(
+            [
+                "import",
+                f"--dataset.root={tmp_path / 'pick'}",
+                "--dataset.repo_id=user/pick",
+                f"--output.root={out}",
+            ]
+        )
+        == 0
+    )
     assert "2 episodes, 10 frames, all DEMO, round 0" in capsys.readouterr().out
     labels = read_labels(out)
     assert labels.data_class.tolist() == [DataClass.DEMO] * 10 and labels.round.tolist() == [0] * 10

@@ -41,8 +41,7 @@ def global_stream(root: Path) -> tuple[SiriusSampler, np.ndarray]:
     """The one-process stream of window starts that two processes share out between them."""
     labels = read_labels(root)
     per_process = BATCH * math.ceil(len(labels) / BATCH)
-    sampler = SiriusSampler(labels, WeightingConfig(), seq_length=SEQ, num_samples=2 * per_process,
-                            seed=SEED)
+    sampler = SiriusSampler(labels, WeightingConfig(), seq_length=SEQ, num_samples=2 * per_process, seed=SEED)
     return sampler, sampler.epoch_draws(0)
 
 
@@ -68,9 +67,18 @@ def test_two_processes_draw_distinct_shares_of_one_stream_that_follow_the_target
 def test_a_two_process_run_logs_once_and_resumes_the_same_global_stream(root, tmp_path):
     out = tmp_path / "run"
     entry = ["-m", "lerobot_sirius", "train"]
-    flags = [f"--dataset.root={root}", f"--output_dir={out}", "--policy.type=bc_rnn", "--policy.device=cpu",
-             "--policy.rnn_hidden_dim=8", "--policy.rnn_num_layers=1", f"--batch_size={BATCH}",
-             "--steps=4", "--save_freq=4", "--log_freq=2"]
+    flags = [
+        f"--dataset.root={root}",
+        f"--output_dir={out}",
+        "--policy.type=bc_rnn",
+        "--policy.device=cpu",
+        "--policy.rnn_hidden_dim=8",
+        "--policy.rnn_num_layers=1",
+        f"--batch_size={BATCH}",
+        "--steps=4",
+        "--save_freq=4",
+        "--log_freq=2",
+    ]
     done = torchrun(*entry, *flags)
     assert done.stdout.count("pretrained_model") == 1  # printed by the main process only
     logs = [json.loads(line) for line in (out / "train_log.jsonl").read_text().splitlines()]
@@ -91,8 +99,17 @@ def test_rounds_hand_their_training_to_a_launcher(tmp_path):
     config = Path(__file__).resolve().parents[1] / "configs" / "lift_tiny.yaml"
     out = tmp_path / "rounds"
     launcher = f"--train.launcher=[{sys.executable},-m,torch.distributed.run,--standalone,--nproc_per_node=2]"
-    command = [sys.executable, "-m", "lerobot_sirius", "rounds", f"--config_path={config}",
-               f"--output_dir={out}", "--rounds=1", "--rerun=false", launcher]
+    command = [
+        sys.executable,
+        "-m",
+        "lerobot_sirius",
+        "rounds",
+        f"--config_path={config}",
+        f"--output_dir={out}",
+        "--rounds=1",
+        "--rerun=false",
+        launcher,
+    ]
     done = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     for k in (1, 2):

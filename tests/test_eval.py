@@ -38,8 +38,15 @@ def check_result(result: dict, n: int, seed: int) -> None:
 
 
 def test_cli_expert_json_over_two_workers(capsys):
-    argv = ["eval", "--policy.type=expert", "--env.task=Lift", "--eval.n_episodes=2", "--eval.n_workers=2",
-            "--eval.seed=10", "--json"]
+    argv = [
+        "eval",
+        "--policy.type=expert",
+        "--env.task=Lift",
+        "--eval.n_episodes=2",
+        "--eval.n_workers=2",
+        "--eval.seed=10",
+        "--json",
+    ]
     assert cli_main(argv) == 0
     result = json.loads(capsys.readouterr().out)
     check_result(result, n=2, seed=10)
@@ -87,9 +94,17 @@ def tiny_trained_policy(path, steps: int = 5) -> None:
 
 def test_eval_on_a_tiny_trained_policy_returns_well_formed_json(tmp_path, capsys):
     tiny_trained_policy(tmp_path / "policy")
-    argv = ["eval", f"--policy.path={tmp_path / 'policy'}", "--env.type=robosuite", "--env.task=Lift",
-            "--env.episode_length=15",
-            "--eval.n_episodes=2", "--eval.seed=3", f"--output={tmp_path / 'out.json'}", "--json"]
+    argv = [
+        "eval",
+        f"--policy.path={tmp_path / 'policy'}",
+        "--env.type=robosuite",
+        "--env.task=Lift",
+        "--env.episode_length=15",
+        "--eval.n_episodes=2",
+        "--eval.seed=3",
+        f"--output={tmp_path / 'out.json'}",
+        "--json",
+    ]
     assert cli_main(argv) == 0
     printed = json.loads(capsys.readouterr().out)
     check_result(printed, n=2, seed=3)

@@ -81,8 +81,10 @@ def test_nut_assembly_expert_finishes_within_its_declared_time():
 def wrist(env) -> tuple[float, float]:
     """The last arm joint's angle and its upper limit."""
     sim, robot = env.sim_env.sim, env.sim_env.robots[0]
-    return (float(sim.data.qpos[robot._ref_joint_pos_indexes[-1]]),
-            float(sim.model.jnt_range[robot._ref_joint_indexes[-1]][1]))
+    return (
+        float(sim.data.qpos[robot._ref_joint_pos_indexes[-1]]),
+        float(sim.model.jnt_range[robot._ref_joint_indexes[-1]][1]),
+    )
 
 
 def test_grasp_heading_turns_away_from_a_wrist_wound_to_its_limit():
@@ -100,7 +102,8 @@ def test_grasp_heading_turns_away_from_a_wrist_wound_to_its_limit():
     expert.reset(0)
     eef_yaw = expert.eef_yaw(env)
     assert expert.grasp_heading(env, eef_yaw - np.radians(70), np.pi) - eef_yaw == pytest.approx(
-        -np.radians(70), abs=1e-6)
+        -np.radians(70), abs=1e-6
+    )
 
 
 def nut_assembly_episode():

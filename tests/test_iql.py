@@ -85,10 +85,20 @@ def test_v_q_and_the_actor_prefer_the_rewarded_action(tmp_path):
 def test_iql_saves_loads_through_lerobots_factory_and_selects_actions(tmp_path):
     root = rewarded_dataset(tmp_path / "ds")
     out = tmp_path / "run"
-    args = ["train", f"--dataset.root={root}", "--policy.type=iql", "--policy.device=cpu",
-            "--policy.push_to_hub=false", "--policy.hidden_dims=[16,16]", "--policy.reward.intv=0.5",
-            "--weighting.scheme=uniform", "--steps=4", "--batch_size=8", "--save_freq=4",
-            f"--output_dir={out}"]
+    args = [
+        "train",
+        f"--dataset.root={root}",
+        "--policy.type=iql",
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        "--policy.hidden_dims=[16,16]",
+        "--policy.reward.intv=0.5",
+        "--weighting.scheme=uniform",
+        "--steps=4",
+        "--batch_size=8",
+        "--save_freq=4",
+        f"--output_dir={out}",
+    ]
     assert main(args) == 0
     pretrained = out / "checkpoints" / "last" / "pretrained_model"
     loaded = PreTrainedConfig.from_pretrained(pretrained)

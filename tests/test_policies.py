@@ -37,24 +37,59 @@ INPUTS = {
 OUTPUTS = {"action": PolicyFeature(type=FeatureType.ACTION, shape=(ACTION,))}
 # Tiny sizes that train in seconds on a CPU (the flags a user passes to shrink them).
 TINY = {
-    "act": ["--policy.chunk_size=8", "--policy.n_action_steps=8", "--policy.dim_model=32",
-            "--policy.n_heads=2",
-            "--policy.dim_feedforward=64", "--policy.n_encoder_layers=1", "--policy.n_decoder_layers=1",
-            "--policy.n_vae_encoder_layers=1", "--policy.latent_dim=8"],
-    "diffusion": ["--policy.horizon=8", "--policy.n_action_steps=4", "--policy.down_dims=[16,32]",
-                  "--policy.diffusion_step_embed_dim=16", "--policy.n_groups=4", "--policy.kernel_size=3",
-                  "--policy.num_train_timesteps=10", "--policy.num_inference_steps=4"],
+    "act": [
+        "--policy.chunk_size=8",
+        "--policy.n_action_steps=8",
+        "--policy.dim_model=32",
+        "--policy.n_heads=2",
+        "--policy.dim_feedforward=64",
+        "--policy.n_encoder_layers=1",
+        "--policy.n_decoder_layers=1",
+        "--policy.n_vae_encoder_layers=1",
+        "--policy.latent_dim=8",
+    ],
+    "diffusion": [
+        "--policy.horizon=8",
+        "--policy.n_action_steps=4",
+        "--policy.down_dims=[16,32]",
+        "--policy.diffusion_step_embed_dim=16",
+        "--policy.n_groups=4",
+        "--policy.kernel_size=3",
+        "--policy.num_train_timesteps=10",
+        "--policy.num_inference_steps=4",
+    ],
 }
 
 
 def tiny_config(kind: str, use_vae: bool = True):
     if kind == "act":
-        return ACTConfig(chunk_size=8, n_action_steps=8, dim_model=32, n_heads=2, dim_feedforward=64,
-                         n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8,
-                         use_vae=use_vae, input_features=INPUTS, output_features=OUTPUTS, device="cpu")
-    return DiffusionConfig(horizon=8, n_action_steps=4, down_dims=(16, 32), diffusion_step_embed_dim=16,
-                           n_groups=4, kernel_size=3, num_train_timesteps=10, input_features=INPUTS,
-                           output_features=OUTPUTS, device="cpu")
+        return ACTConfig(
+            chunk_size=8,
+            n_action_steps=8,
+            dim_model=32,
+            n_heads=2,
+            dim_feedforward=64,
+            n_encoder_layers=1,
+            n_decoder_layers=1,
+            n_vae_encoder_layers=1,
+            latent_dim=8,
+            use_vae=use_vae,
+            input_features=INPUTS,
+            output_features=OUTPUTS,
+            device="cpu",
+        )
+    return DiffusionConfig(
+        horizon=8,
+        n_action_steps=4,
+        down_dims=(16, 32),
+        diffusion_step_embed_dim=16,
+        n_groups=4,
+        kernel_size=3,
+        num_train_timesteps=10,
+        input_features=INPUTS,
+        output_features=OUTPUTS,
+        device="cpu",
+    )
 
 
 def tiny_policy(kind: str, use_vae: bool = True):
@@ -133,17 +168,27 @@ def round_dataset(root: Path) -> Path:
 def test_trains_on_a_round_dataset_with_sirius_weights_and_logs_class_shares(tmp_path, kind):
     root = round_dataset(tmp_path / "ds")
     out = tmp_path / kind
-    args = [f"--dataset.root={root}", f"--output_dir={out}", f"--policy.type={kind}", "--policy.device=cpu",
-            "--policy.push_to_hub=false", "--steps=20", "--batch_size=8", "--save_freq=20", "--log_freq=10",
-            *TINY[kind]]
+    args = [
+        f"--dataset.root={root}",
+        f"--output_dir={out}",
+        f"--policy.type={kind}",
+        "--policy.device=cpu",
+        "--policy.push_to_hub=false",
+        "--steps=20",
+        "--batch_size=8",
+        "--save_freq=20",
+        "--log_freq=10",
+        *TINY[kind],
+    ]
     assert main(["train", *args]) == 0
     logs = [json.loads(line) for line in (out / "train_log.jsonl").read_text().splitlines()]
     assert len(logs) == 2 and all(np.isfinite(log["loss"]) for log in logs)
     assert {log["processes"] for log in logs} == {1}
     # the class shares of the weight mass the loss saw, against the loss mode's exact expectation
     window_start, window_length = action_window(tiny_config(kind))
-    sampler = SiriusSampler(read_labels(root), WeightingConfig(mode="loss"), seq_length=window_length,
-                            window_start=window_start)
+    sampler = SiriusSampler(
+        read_labels(root), WeightingConfig(mode="loss"), seq_length=window_length, window_start=window_start
+    )
     per_window = np.stack([sampler.class_mass(np.array([i])) for i in read_labels(root).index])
     expected = sampler.draw_probabilities() @ per_window
     shares = np.mean([[log[name] for name in CLASS_LABELS] for log in logs], axis=0)
@@ -166,11 +211,20 @@ def saved_lift_act(path: Path) -> Path:
             type=FeatureType.ENV, shape=(dims["observation.environment_state"],)
         ),
     }
-    config = ACTConfig(chunk_size=8, n_action_steps=8, dim_model=32, n_heads=2, dim_feedforward=64,
-                       n_encoder_layers=1, n_decoder_layers=1, n_vae_encoder_layers=1, latent_dim=8,
-                       input_features=inputs,
-                       output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(7,))},
-                       device="cpu")
+    config = ACTConfig(
+        chunk_size=8,
+        n_action_steps=8,
+        dim_model=32,
+        n_heads=2,
+        dim_feedforward=64,
+        n_encoder_layers=1,
+        n_decoder_layers=1,
+        n_vae_encoder_layers=1,
+        latent_dim=8,
+        input_features=inputs,
+        output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(7,))},
+        device="cpu",
+    )
     dims["action"] = 7
     stats = {key: {"mean": torch.zeros(n), "std": torch.ones(n)} for key, n in dims.items()}
     pre, post = make_pre_post_processors(config, dataset_stats=stats)
@@ -179,8 +233,9 @@ def saved_lift_act(path: Path) -> Path:
     return path
 
 
-def test_a_deployed_act_drops_its_plan_once_at_a_takeover_and_plans_once_at_the_hand_back(tmp_path,
-                                                                                           monkeypatch):
+def test_a_deployed_act_drops_its_plan_once_at_a_takeover_and_plans_once_at_the_hand_back(
+    tmp_path, monkeypatch
+):
     from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
     from lerobot_sirius.recording import RecordConfig, record
     from lerobot_sirius.recording.config import RecordDatasetConfig
@@ -206,8 +261,9 @@ def test_a_deployed_act_drops_its_plan_once_at_a_takeover_and_plans_once_at_the_
         env=RobosuiteEnvConfig(task="Lift", episode_length=20, render_mode=None),
         teleop=takeover,
         policy=PolicyRef(path=saved_lift_act(tmp_path / "act")),
-        dataset=RecordDatasetConfig(root=tmp_path / "round1", round=1, num_episodes=1, video=False,
-                                    keep_failed=True),
+        dataset=RecordDatasetConfig(
+            root=tmp_path / "round1", round=1, num_episodes=1, video=False, keep_failed=True
+        ),
     )
     summary = record(cfg)
     assert summary["episodes_saved"] == 1

@@ -42,8 +42,7 @@ def expected_class_mass(sampler: SiriusSampler, labels: FrameLabels) -> np.ndarr
     ("window_start", "seq_length"), [(0, 10), (0, 100), (-1, 16)], ids=["bc_rnn", "act", "diffusion"]
 )
 @pytest.mark.parametrize("scheme", ["sirius", "iwr", "uniform"])
-def test_sampler_and_loss_modes_put_the_same_expected_mass_on_every_class(scheme, window_start,
-                                                                           seq_length):
+def test_sampler_and_loss_modes_put_the_same_expected_mass_on_every_class(scheme, window_start, seq_length):
     labels = synthetic_labels(n_episodes=60, length=40)
     window = {"seq_length": seq_length, "window_start": window_start}
     modes = {

@@ -261,8 +261,10 @@ def test_a_second_run_on_the_same_folder_is_refused_and_a_stale_lock_taken_over(
         second.wait(timeout=120)
         err = stderr_of(out)
     assert second.returncode == 1
-    assert err.strip().splitlines()[-1].endswith(
-        f"another run (pid {os.getpid()}) is using it; wait for it or choose another folder"
+    assert (
+        err.strip()
+        .splitlines()[-1]
+        .endswith(f"another run (pid {os.getpid()}) is using it; wait for it or choose another folder")
     )
     dead = subprocess.Popen(["true"])
     dead.wait()

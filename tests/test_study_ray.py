@@ -51,8 +51,12 @@ def test_a_failing_stage_under_ray_is_reported_and_the_others_finish(tmp_path):
     done = study(out, *RAY, *SMALL, "--only=warm_start_seed_0,warm_start_seed_1", timeout=600)
     assert done.returncode == 1, done.stdout[-3000:] + done.stderr[-3000:]
     assert "as Ray tasks on a Ray instance started here" in done.stdout
-    assert done.stderr.strip().splitlines()[-1].startswith(
-        "lerobot-sirius study: error: study: stage(s) ['warm_start_seed_1'] failed (0 skipped after them)"
+    assert (
+        done.stderr.strip()
+        .splitlines()[-1]
+        .startswith(
+            "lerobot-sirius study: error: study: stage(s) ['warm_start_seed_1'] failed (0 skipped after them)"
+        )
     )
     assert (out / "stages" / "warm_start_seed_0.json").is_file()
     assert not (out / "stages" / "warm_start_seed_1.json").exists()

@@ -201,9 +201,7 @@ def test_image_cameras_are_logged_per_frame(tmp_path):
     root = write_image_episode(tmp_path / "images", frames=5)
     rrd = tmp_path / "images.rrd"
     assert cli(["viz", f"--dataset.root={root}", f"--save={rrd}"]) == 0
-    index, blobs = indexed(
-        rrd, "/rollout/observation.images.wrist", "EncodedImage:blob", "index"
-    )
+    index, blobs = indexed(rrd, "/rollout/observation.images.wrist", "EncodedImage:blob", "index")
     assert index.tolist() == list(range(5))
     brightness = [np.asarray(Image.open(io.BytesIO(bytes(b[0])))).mean() for b in blobs]
     assert brightness == sorted(brightness) and brightness[-1] - brightness[0] > 30
