@@ -19,7 +19,7 @@ from test_rounds import CONFIG, rounds_command
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.round_dataset import read_columns
 from lerobot_sirius.envs.robosuite_env import STATE_NAMES
-from lerobot_sirius.recording.fleet import RobotState, rohe
+from lerobot_sirius.recording.fleet import RobotState, fleet_metrics
 from lerobot_sirius.risk.model import RiskModel, RiskModelConfig
 from lerobot_sirius.rounds.layout import RunLayout
 
@@ -57,6 +57,27 @@ def outcomes(root: Path) -> list[dict]:
     return [json.loads(line) for line in (root.parent / (root.name + ".jsonl")).read_text().splitlines()]
 
 
+def attempt(robot: int, success: bool, frames: int, attended: int, reason: str = "success") -> dict:
+    """An ``--outcomes_log`` record of one attempt."""
+    counts = {"frames": frames, "attended_frames": attended, "intv_frames": attended // 2, "help_requests": 1}
+    return {"robot": robot, "reason": reason, "success": success, **counts, "missed_failure": False,
+            "waited_frames": 0}  # fmt: skip
+
+
+def test_rohe_is_successes_per_frame_of_human_time_scaled_by_operators_per_robot():
+    """Worked by hand: 2 successes over 30 + 19 + 50 = 99 attended frames, 1 operator for 2 robots:
+    1/2 x 2 / (1 + 99) = 0.01; a discarded (re-recorded) attempt counts for nothing."""
+    records = [attempt(0, True, 100, 30), attempt(0, False, 80, 19, "failure"), attempt(1, True, 90, 50),
+               attempt(1, True, 40, 40, "rerecord")]  # fmt: skip
+    metrics = fleet_metrics(records, robots=2, operators=1)
+    assert metrics["attempts"] == 3 and metrics["successes"] == 2 and metrics["attended_frames"] == 99
+    assert metrics["rohe"] == pytest.approx(0.01)
+    assert [r["rohe"] for r in metrics["per_robot"]] == pytest.approx([1 / 50, 1 / 51])
+    assert metrics["team_success_rate"] == pytest.approx(2 / 3) and metrics["attention"] == pytest.approx(
+        99 / 270
+    )
+
+
 def test_with_an_operator_per_robot_the_fleet_records_what_one_robot_does(tmp_path, weak_policy, capsys):  # noqa: F811
     """Nobody waits, so each attempt is the one a lone robot with an on_request operator makes."""
     fires = constant_risk(tmp_path / "fires", 10.0)
@@ -78,7 +99,6 @@ def test_with_an_operator_per_robot_the_fleet_records_what_one_robot_does(tmp_pa
     metrics = fleet["fleet"]
     assert metrics["robots"] == metrics["operators"] == 3 and metrics["attempts"] == 5
     assert metrics["attended_frames"] == alone["attempts"]["attended_frames"]
-    assert metrics["rohe"] == pytest.approx(rohe(metrics["successes"], metrics["attended_frames"], 3, 3))
 
 
 def test_one_operator_watches_one_robot_at_a_time_riskiest_first(tmp_path, weak_policy, capsys):  # noqa: F811
@@ -106,7 +126,6 @@ def test_one_operator_watches_one_robot_at_a_time_riskiest_first(tmp_path, weak_
             e["waited_frames"] for e in mine
         )
         assert robot["attended_frames"] == sum(e["attended_frames"] for e in mine)
-    assert metrics["rohe"] == pytest.approx(rohe(metrics["successes"], metrics["attended_frames"], 1, 3))
     assert metrics["operators_busy"] <= 1.0 and metrics["clock_frames"] == len(states)
 
 

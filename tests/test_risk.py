@@ -87,7 +87,6 @@ def test_risk_train_learns_a_signal_and_saves_a_pushable_folder(learnable, tmp_p
     assert report["held_out_episodes"] == 4
     by_h = {r["horizon"]: r for r in report["horizons"]}
     assert by_h[20]["auroc"] > 0.9
-    assert by_h[20]["recall"] >= 0.9
     # Positives at H per episode: the H frames before the start plus the start itself.
     for h, row in by_h.items():
         assert row["held_out"]["positive"] + row["train"]["positive"] == 16 * (h + 1)
@@ -96,6 +95,12 @@ def test_risk_train_learns_a_signal_and_saves_a_pushable_folder(learnable, tmp_p
     check_policy_folder(saved)
     model = RiskModel.from_pretrained(saved)
     assert model.config.horizon == 20 and model.config.threshold == pytest.approx(by_h[20]["threshold"])
+    # Its threshold was chosen for recall 0.9 on the held-out episodes, where that recall holds by
+    # construction; on deployments it has never seen, the recall is what the threshold is worth.
+    starts = {seed: LEAD + seed % 20 for seed in range(100, 132)}  # the intervention's first frame
+    near_start = [deployment(seed).states[start - 20 : start + 1] for seed, start in starts.items()]
+    recall = float((model.predict(np.concatenate(near_start)) >= model.config.threshold).mean())
+    assert recall >= 0.75, recall
     near = {"observation.state": np.array([3.0, 0.0, 0.0])}
     far = {"observation.state": np.array([0.0, 0.0, 0.0])}
     assert model.risk(near) > model.config.threshold > model.risk(far)

@@ -336,8 +336,8 @@ def test_a_budget_in_passes_over_the_memory_and_the_last_checkpoints_evaluated_o
         assert marker["success_rate"] == pytest.approx(sum(map(sum, outcomes)) / 12)
         gain = sum(outcomes[-1]) / 4 - sum(outcomes[0]) / 4
         assert marker["learning_gain"]["mean"] == pytest.approx(gain)
-        assert marker["still_learning"] == (marker["learning_gain"]["low"] is not None
-                                            and marker["learning_gain"]["low"] > 0)  # fmt: skip
+        # The flag's rule is tested on constructed curves (test_learning_rules.py); here it is set.
+        assert isinstance(marker["still_learning"], bool)
     rows = json.loads(layout.results.read_text())["rounds"]
     assert [row["still_learning"] for row in rows] == [layout.info(f"eval_policy_{k:03d}")["still_learning"]
                                                         for k in (1, 2)]  # fmt: skip

@@ -475,7 +475,7 @@ def test_an_ablation_variant_trains_on_its_memory_budget_and_reports_its_last_ch
     steps = sorted(int(p.name) for p in checkpoints.iterdir() if p.name.isdigit())
     assert steps[-1] == math.ceil(frames / 8)  # one pass at batch 8 (study_tiny.yaml)
     final = json.loads((out / "stages" / "classes_no_intv.json").read_text())["final"]
-    assert len(final["checkpoint_success"]) == 2 and final["still_learning"] in (True, False)
+    assert len(final["checkpoint_success"]) == 2 and isinstance(final["still_learning"], bool)
     assert final["success_rate"] == pytest.approx(np.mean(final["checkpoint_success"]))
     summary = json.loads((out / "study.json").read_text())
     assert summary["still_learning"]["variants"] == {"classes_no_intv": final["still_learning"]}
