@@ -113,6 +113,25 @@ def test_eval_on_a_tiny_trained_policy_returns_well_formed_json(tmp_path, capsys
     assert all(e["length"] == 15 and e["success"] is False for e in printed["episodes"])
 
 
+def test_a_checkpoint_missing_weights_loads_with_a_warning_naming_them(tmp_path, capsys):
+    """LeRobot loads weights with ``strict=False``: a parameter the file lacks keeps its initial value,
+    and the warning must name it (and any key the policy does not use)."""
+    from safetensors.torch import load_file, save_file
+
+    tiny_trained_policy(tmp_path / "policy")
+    weights = tmp_path / "policy" / "model.safetensors"
+    state = load_file(str(weights))
+    dropped = sorted(state)[0]
+    state["stray.weight"] = state.pop(dropped)
+    save_file(state, str(weights))
+    argv = ["eval", f"--policy.path={tmp_path / 'policy'}", "--env.task=Lift", "--env.episode_length=2",
+            "--eval.n_episodes=1", "--eval.n_workers=1"]  # fmt: skip
+    assert cli_main(argv) == 0
+    err = capsys.readouterr().err
+    assert re.search(rf"Missing key\(s\) when loading model: .*{re.escape(dropped)}", err), err[-2000:]
+    assert re.search(r"Unexpected key\(s\) when loading model: .*stray\.weight", err), err[-2000:]
+
+
 def test_missing_policy_is_a_one_line_error(tmp_path, capsys):
     assert cli_main(["eval", "--env.task=Lift"]) == 1
     assert cli_main(["eval", f"--policy.path={tmp_path}", "--env.task=Lift"]) == 1
