@@ -16,7 +16,7 @@
 # which is 512k windows on the 3978 frames of the curves' 30 demos, so a later policy sees each frame
 # as often as pi_1 did; capped at 32000 steps (2048k windows, 4 x pi_1's budget, about 20 min at the
 # study's pace), which binds only once a memory holds 4 x the demos' frames (the first study's round-1
-# memory held 1.56 x).
+# memory held 1.56 x; in this study it never bound: at most 30746 steps, on 15289 frames).
 # Resumable: rerun the same command after a stop, with --archive to carry finished stages between
 # machines; --report_only reports on what has finished.
 output_dir: outputs/study/study_cpu_converged
@@ -58,7 +58,12 @@ base:
     epochs: 128.7
     max_steps: 32000
     batch_size: 64
-    # The last 3 checkpoints of pi_1 are 6000, 7000 and 8000 steps (384k to 512k windows).
+    # A checkpoint every 1000 steps and one at the last step; eval.last_k reads the last 3. pi_1
+    # trains ceil(128.7 x its demos' frames / 64) steps: 7893, 8231 and 7851 on seeds 0-2 (3925, 4093
+    # and 3904 frames), so its last 3 checkpoints are 6000, 7000, 7893 / 7000, 8000, 8231 / 6000,
+    # 7000, 7851 steps (384k-505k, 448k-527k, 384k-502k windows). The last two can lie as close as
+    # 38 steps (16000 and 16038, seed 1's pi_2); every policy's steps: docs/results.md, "Training
+    # budget per policy".
     save_freq: 1000
     log_freq: 1000
   eval:
