@@ -27,7 +27,7 @@ PRELOAD = (
     "lerobot_sirius.evaluation",
     "lerobot_sirius.recording.parallel",
     "lerobot_sirius.rounds.pipeline",
-    "lerobot_sirius.study.scheduler",
+    "lerobot_sirius.study.local_launcher",
 )
 
 

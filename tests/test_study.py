@@ -27,7 +27,9 @@ from lerobot_sirius.statistics import (
     t_interval,
 )
 from lerobot_sirius.study.collect import RunResult, trial_outcomes
-from lerobot_sirius.study.report import config_identity, learning_flags, learning_markdown
+from lerobot_sirius.study.markdown import learning_markdown
+from lerobot_sirius.study.provenance import config_identity
+from lerobot_sirius.study.report import learning_flags
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = REPO / "configs" / "study_tiny.yaml"
@@ -403,7 +405,7 @@ def test_intervals_are_clipped_and_paired_by_state():
 )
 def test_the_committed_archive_belongs_to_its_config(archive, config, tmp_path):
     """Settings added since a committed archive was written keep the config's hash at their neutral
-    values (report.ADDED_SETTINGS), and so do the config fields only LeRobot 0.7 has, so the archive of
+    values (provenance.ADDED_SETTINGS), and so do the config fields only LeRobot 0.7 has, so the archive of
     each study config (written under 0.4.4) is still accepted, under either release, and the study
     in progress can go on from it."""
     sha = json.loads((REPO / "docs" / "results" / archive / "archive.json").read_text())["config_sha256"]
@@ -423,12 +425,14 @@ def stop_when(proc: subprocess.Popen, ready, timeout: float = 600) -> None:
 
 
 def test_a_stage_stopped_in_one_sitting_resumes_in_the_next_from_the_archive(tmp_path):
-    """A sitting stopped in the middle of a method stage keeps, in the archive, what that stage had
-    done; the next sitting, in an empty output folder, resumes it there (its finished round and the
-    checkpoint its training had reached are not redone) and finishes it."""
+    """A sitting stopped in the middle of a method stage keeps what that stage had done in the partial
+    store, outside the archive, and the archive records where; the next sitting, in an empty output
+    folder, resumes it there (its finished round and the checkpoint its training had reached are not
+    redone) and finishes it. A sitting whose store lacks the snapshot starts the stage again."""
     archive, first, later = tmp_path / "archive", tmp_path / "first", tmp_path / "later"
-    flags = ["--only=sirius_seed_0", f"--archive={archive}", "--base.train.steps=600",
-             "--base.train.save_freq=100"]  # fmt: skip
+    store = tmp_path / "store"
+    flags = ["--only=sirius_seed_0", f"--archive={archive}", f"--partial_store={store}",
+             "--base.train.steps=600", "--base.train.save_freq=100"]  # fmt: skip
     log = open(tmp_path / "first.log", "w")  # noqa: SIM115 (closed below)
     proc = subprocess.Popen([*study_command(first), *flags], stdout=log, stderr=subprocess.STDOUT, env=ENV)
     run = first / "runs" / "sirius_seed_0"
@@ -438,7 +442,9 @@ def test_a_stage_stopped_in_one_sitting_resumes_in_the_next_from_the_archive(tmp
     assert proc.returncode == 143 and "kept 1 unfinished stage(s) to resume" in output, output[-3000:]
     index = json.loads((archive / "archive.json").read_text())
     assert set(index["stages"]) == {"warm_start_seed_0"} and set(index["partial"]) == {"sirius_seed_0"}
-    snapshot = archive / "partial" / "sirius_seed_0"
+    snapshot = store / "sirius_seed_0"
+    assert index["partial"]["sirius_seed_0"]["stored_at"] == str(snapshot.resolve())
+    assert not (archive / "partial").exists() and snapshot.is_dir()
     assert "record_round_001" in index["partial"]["sirius_seed_0"]["finished_inner_stages"]
     # Nothing of the warm start (the archive carries it); of pi_2, still training, its last checkpoint
     # with the optimizer state.
@@ -449,7 +455,14 @@ def test_a_stage_stopped_in_one_sitting_resumes_in_the_next_from_the_archive(tmp
     assert len(list((snapshot / "policies" / "policy_002" / "checkpoints").iterdir())) == 1
     assert not (snapshot / "memory").exists() and not [p for p in snapshot.rglob("*") if p.is_symlink()]
     recorded = (snapshot / "stages" / "record_round_001.json").read_text()
-    second = study(later, *flags)
+    # A store carried elsewhere is found there; a sitting that has it nowhere starts the stage again.
+    carried = tmp_path / "carried"
+    store.rename(carried)
+    other = [f for f in flags if not f.startswith("--partial_store")]
+    gone = study(tmp_path / "elsewhere", *other, f"--partial_store={tmp_path / 'empty'}", "--dry_run")
+    assert gone.returncode == 0, gone.stderr[-2000:]
+    assert "nor where the archive recorded them: sirius_seed_0" in gone.stdout, gone.stdout
+    second = study(later, *other, f"--partial_store={carried}")
     assert second.returncode == 0, second.stdout[-2000:] + second.stderr[-2000:]
     assert "resumed from where an earlier sitting stopped: sirius_seed_0" in second.stdout
     resumed = later / "runs" / "sirius_seed_0"
@@ -458,7 +471,7 @@ def test_a_stage_stopped_in_one_sitting_resumes_in_the_next_from_the_archive(tmp
     assert json.loads((resumed / "stages" / "train_policy_002.json").read_text())["resumed"] is True
     index = json.loads((archive / "archive.json").read_text())
     assert "sirius_seed_0" in index["stages"] and "partial" not in index
-    assert not (archive / "partial").exists()
+    assert not carried.exists()
 
 
 def test_an_ablation_variant_trains_on_its_memory_budget_and_reports_its_last_checkpoints(tmp_path):

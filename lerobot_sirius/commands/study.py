@@ -27,12 +27,13 @@ from lerobot_sirius.study.archive import (
 )
 from lerobot_sirius.study.config import Launcher, StudyConfig
 from lerobot_sirius.study.jobs import check_stage, stage_minutes
+from lerobot_sirius.study.local_launcher import LocalLauncher
 from lerobot_sirius.study.ordering import run_plan
-from lerobot_sirius.study.partial import restore_partial, save_partial, to_resume
+from lerobot_sirius.study.partial import partial_store, restore_partial, save_partial, to_resume
 from lerobot_sirius.study.plan import Stage, build_plan
+from lerobot_sirius.study.provenance import commit, config_identity
 from lerobot_sirius.study.ray_launcher import RayLauncher
-from lerobot_sirius.study.report import commit, config_identity, sensitivity, write_report
-from lerobot_sirius.study.scheduler import LocalLauncher
+from lerobot_sirius.study.report import sensitivity, write_report
 
 CONFIG_PATH_FLAG = "--config_path="
 
@@ -62,11 +63,13 @@ def at_once(cfg: StudyConfig) -> str:
 
 def banner(
     cfg: StudyConfig,
+    digest: str,
     plan: list[Stage],
     todo: list[Stage],
     in_archive: set[str],
     restore: list[str],
     resume: list[str],
+    gone: list[str],
 ) -> str:
     """What runs, where, for how long, and the smallest differences the design can detect."""
     part = cfg.only or "methods and every ablation"
@@ -78,6 +81,9 @@ def banner(
         *([f"  {len(kept)} of them archived in {cfg.archive} (not run again)"] if kept else []),
         *([f"  data restored from the archive: {', '.join(restore)}"] if restore else []),
         *([f"  resumed from where an earlier sitting stopped: {', '.join(resume)}"] if resume else []),
+        *([f"  started again, their snapshots in neither {partial_store(cfg, digest)} nor where the archive "
+           f"recorded them: {', '.join(gone)}"]
+          if gone else []),
         f"  expected run time of the {len(todo)} stages to run: about "
         f"{sum(stage_minutes(cfg, s) for s in todo) / cfg.jobs / 60:.1f} h at --base.pace",
         *(f"  {line}" for line in sensitivity(cfg)),
@@ -111,8 +117,8 @@ def main(argv: list[str]) -> int:
     markers = RunLayout(cfg.output_dir)
     done = {s.name for s in plan if markers.done(s.name)}
     todo = stages_to_run(plan, done, in_archive, data)
-    restore, resume = to_restore(todo, done, data), to_resume(cfg, digest, todo)
-    print(banner(cfg, plan, todo, in_archive, restore, resume), flush=True)
+    restore, (resume, gone) = to_restore(todo, done, data), to_resume(cfg, digest, todo)
+    print(banner(cfg, digest, plan, todo, in_archive, restore, resume, gone), flush=True)
     if cfg.dry_run:
         for stage in plan:
             check_stage(cfg, stage)

@@ -19,6 +19,9 @@ import numpy as np
 
 from lerobot_sirius.data.frames import EpisodeTable
 
+# The workload figures a report gives per round (each a field of ``Workload``).
+WORKLOAD_METRICS = ("intervention_ratio", "intervention_frequency", "mean_intervention_length")
+
 
 @dataclass(frozen=True)
 class Workload:

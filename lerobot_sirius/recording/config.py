@@ -12,7 +12,7 @@ from lerobot_sirius.data.round_dataset import DEFAULT_PREINTV_FRAMES
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import PolicyRef, resolve_root
 from lerobot_sirius.risk.help import HelpConfig
-from lerobot_sirius.teleop.config import GatedTeleopConfig
+from lerobot_sirius.teleop.config import GatedTeleopConfig, waits_for_requests
 from lerobot_sirius.teleop.kinematics import KinematicsConfig
 
 SIMULATED_TELEOP = "simulated"
@@ -143,7 +143,7 @@ class RecordConfig:
             raise SiriusDataError(f"--dataset.num_episodes={self.dataset.num_episodes} must be at least 1")
         if self.risk.enabled and self.policy.path is None:
             raise SiriusDataError("--risk.path needs a deployment (--policy.path): a policy asks for help")
-        if getattr(self.teleop, "attention", None) == "on_request" and not self.risk.enabled:
+        if waits_for_requests(self.teleop) and not self.risk.enabled:
             raise SiriusDataError("--teleop.attention=on_request needs --risk.path=DIR (who would call it?)")
         if self.judge_only and self.policy.path is None:
             raise SiriusDataError("--judge_only=true needs a policy to judge (--policy.path)")
@@ -162,7 +162,7 @@ class RecordConfig:
             raise SiriusDataError(
                 "--fleet.robots > 1 needs --env.type (simulation) and --teleop.type=simulated"
             )
-        if not self.risk.enabled or getattr(self.teleop, "attention", None) != "on_request":
+        if not self.risk.enabled or not waits_for_requests(self.teleop):
             raise SiriusDataError(
                 "--fleet.robots > 1 needs --risk.path=DIR and --teleop.attention=on_request (operators come "
                 "when a robot asks for help)"

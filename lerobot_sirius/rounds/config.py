@@ -18,7 +18,7 @@ from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policy_loading import check_policy_path
 from lerobot_sirius.recording.config import FleetConfig
 from lerobot_sirius.risk.training import RiskConfig
-from lerobot_sirius.teleop.config import GatedTeleopConfig
+from lerobot_sirius.teleop.config import GatedTeleopConfig, waits_for_requests
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 
 
@@ -312,7 +312,7 @@ class RoundsConfig:
         simulator."""
         if self.robot is not None:
             raise SiriusDataError("--fleet.robots > 1 runs simulated robots: not with --robot.type")
-        if self.risk.path is None or getattr(self.teleop, "attention", None) != "on_request":
+        if self.risk.path is None or not waits_for_requests(self.teleop):
             raise SiriusDataError(
                 "--fleet.robots > 1 needs --risk.path=DIR (round 1's predictor) and "
                 "--teleop.attention=on_request"

@@ -17,8 +17,7 @@ from lerobot_sirius.risk.help import HelpConfig
 from lerobot_sirius.risk.training import PRETRAINED_DIR, RiskDatasetConfig, RiskTrainConfig, train_risk
 from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
-from lerobot_sirius.teleop.config import GatedTeleopConfig
-from lerobot_sirius.teleop.simulated import Attention
+from lerobot_sirius.teleop.config import Attention, GatedTeleopConfig, waits_for_requests
 
 
 def risk_stage(r: int) -> str:
@@ -45,7 +44,7 @@ def round_help(cfg: RoundsConfig, layout: RunLayout, r: int) -> HelpConfig:
 
 def round_teleop(teleop: GatedTeleopConfig, help_cfg: HelpConfig) -> GatedTeleopConfig:
     """The operator of a round: one that waits for requests watches every frame when none can come."""
-    if getattr(teleop, "attention", None) == Attention.ON_REQUEST and not help_cfg.enabled:
+    if waits_for_requests(teleop) and not help_cfg.enabled:
         return dataclasses.replace(teleop, attention=Attention.ALWAYS)
     return teleop
 

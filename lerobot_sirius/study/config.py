@@ -169,6 +169,10 @@ class StudyConfig:
     # Results archive of earlier sittings (study/archive.py): its stages count as finished, and this
     # sitting's finished stages are added to it. None: the output folder alone.
     archive: Path | None = None
+    # Where the snapshots of unfinished stages go (study/partial.py), outside the archive so that an
+    # archive kept in a repository never commits them; the archive records the place. None:
+    # ``$XDG_CACHE_HOME`` (default ~/.cache) ``/lerobot-sirius/partial/<config sha256, 16 digits>``.
+    partial_store: Path | None = None
 
     def __post_init__(self) -> None:
         for name in self.methods:

@@ -21,7 +21,7 @@ from lerobot_sirius.stopping import Interrupted, worker_signals
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import run_stage
 from lerobot_sirius.study.plan import Stage, StudyLayout
-from lerobot_sirius.study.report import commit, machine
+from lerobot_sirius.study.provenance import commit, machine
 from lerobot_sirius.workers import worker_context
 
 

@@ -4,8 +4,10 @@ archive so that the next sitting resumes it there instead of starting it again (
 
 A method stage of a converged study runs longer than one sitting, so without this it would never
 finish on a machine whose output folder does not survive. ``--archive`` keeps, in
-``partial/<name>/``, the folder of each stage that has started and not finished, as the stage itself
-would resume from it:
+``<--partial_store>/<name>/``, the folder of each stage that has started and not finished, as the
+stage itself would resume from it, and records the place in the archive's index. The store is not the
+archive: an archive is small and kept (often in a repository), while a snapshot is tens of megabytes
+that change every sitting and are dropped when the stage finishes. The snapshot holds:
 
 - its finished inner stages (round datasets, trained and evaluated policies, their markers) and the
   evaluations of single checkpoints that a stopped evaluation had finished;
@@ -19,13 +21,17 @@ would resume from it:
 The snapshot is taken only while no study runs in the output folder (the run's lock is held), at the
 end of a run, stopped or not, and by ``--report_only``. A stage restored from it resumes exactly as it
 would have in the folder it was taken from; once the stage finishes and is archived, its snapshot is
-dropped. Nothing measured is measured again: a finished evaluation is read back, not rerun.
+dropped. Nothing measured is measured again: a finished evaluation is read back, not rerun. A
+snapshot the store no longer holds (another machine, a cleared cache) is reported, and its stage
+starts again.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -46,14 +52,33 @@ from lerobot_sirius.study.archive import (
 from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import copy_run, rounds_config, variant_evaluated
 from lerobot_sirius.study.plan import Kind, Stage, StudyLayout, build_plan, warm_start_name
-from lerobot_sirius.study.report import machine
+from lerobot_sirius.study.provenance import machine
 
 PARTIAL_DIR = "partial"
+STORE_DIGITS = 16  # of the config's sha256 naming the default store
 TRAINING_STATE = "training_state"
 # A snapshot keeps the optimizer state of a policy that still trains; the rest is as for finished data.
 PARTIAL_NOT_CARRIED = tuple(p for p in NOT_CARRIED if p != TRAINING_STATE)
 # Inner markers a run rebuilds itself (its memories) rather than read from a snapshot.
 REBUILT_MARKERS = "memory_round_"
+
+
+def partial_store(cfg: StudyConfig, digest: str) -> Path:
+    """Where this study's snapshots go: ``--partial_store``, else a folder of the user's cache."""
+    if cfg.partial_store is not None:
+        return Path(cfg.partial_store)
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "lerobot-sirius" / PARTIAL_DIR / digest[:STORE_DIGITS]
+
+
+def snapshot_places(cfg: StudyConfig, digest: str, name: str, entry: dict) -> list[Path]:
+    """Where stage ``name``'s snapshot may be: this sitting's store (a store carried to this machine),
+    then the place the archive recorded."""
+    return list(dict.fromkeys([partial_store(cfg, digest) / name, Path(entry["stored_at"])]))
+
+
+def find_snapshot(cfg: StudyConfig, digest: str, name: str, entry: dict) -> Path | None:
+    return next((p for p in snapshot_places(cfg, digest, name, entry) if p.is_dir()), None)
 
 
 def stage_folder(cfg: StudyConfig, stage: Stage) -> Path:
@@ -163,16 +188,18 @@ def save_partial(cfg: StudyConfig, digest: str, commit: str | None) -> list[str]
     output folder."""
     index = read_index(cfg.archive, digest)
     partial = index.setdefault("partial", {})
-    markers, saved = RunLayout(cfg.output_dir), []
+    markers, saved, store = RunLayout(cfg.output_dir), [], partial_store(cfg, digest)
     for stage in build_plan(dataclasses.replace(cfg, only=None)):
-        target, folder = cfg.archive / PARTIAL_DIR / stage.name, stage_folder(cfg, stage)
+        target, folder = store / stage.name, stage_folder(cfg, stage)
         if stage.name in index["stages"]:
-            shutil.rmtree(target, ignore_errors=True)
-            partial.pop(stage.name, None)
+            if stage.name in partial:
+                for place in snapshot_places(cfg, digest, stage.name, partial.pop(stage.name)):
+                    shutil.rmtree(place, ignore_errors=True)
         elif not markers.done(stage.name) and folder.is_dir() and has_progress(cfg, stage, folder):
             onto = started_from(cfg, stage) if inherited(cfg, stage) else None
             _snapshot(cfg, stage, folder, target)
             partial[stage.name] = {
+                "stored_at": str(target.resolve()),
                 "from": str(folder),
                 "onto": None if onto is None else onto.name,
                 "saved": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -183,17 +210,22 @@ def save_partial(cfg: StudyConfig, digest: str, commit: str | None) -> list[str]
             saved.append(stage.name)
     if not partial:
         index.pop("partial")
-        shutil.rmtree(cfg.archive / PARTIAL_DIR, ignore_errors=True)
+        with contextlib.suppress(OSError):  # only once empty: a store given by the user may hold more
+            store.rmdir()
+    cfg.archive.mkdir(parents=True, exist_ok=True)  # a first sitting may have archived nothing
     write_atomic(cfg.archive / ARCHIVE_FILE, json.dumps(index, indent=2, sort_keys=True))
     return saved
 
 
-def to_resume(cfg: StudyConfig, digest: str, todo: list[Stage]) -> list[str]:
-    """The stages to run that the archive holds a snapshot of and the output folder lacks."""
+def to_resume(cfg: StudyConfig, digest: str, todo: list[Stage]) -> tuple[list[str], list[str]]:
+    """The stages to run that the archive records a snapshot of and the output folder lacks: those
+    whose snapshot is in its store (to resume), and those whose snapshot is gone (to start again)."""
     if cfg.archive is None:
-        return []
+        return [], []
     partial = read_index(cfg.archive, digest).get("partial", {})
-    return [s.name for s in todo if s.name in partial and not stage_folder(cfg, s).exists()]
+    recorded = [s.name for s in todo if s.name in partial and not stage_folder(cfg, s).exists()]
+    held = [name for name in recorded if find_snapshot(cfg, digest, name, partial[name]) is not None]
+    return held, [name for name in recorded if name not in held]
 
 
 def restore_partial(cfg: StudyConfig, digest: str, names: list[str]) -> None:
@@ -207,8 +239,8 @@ def restore_partial(cfg: StudyConfig, digest: str, names: list[str]) -> None:
     for name in names:
         folder, onto = stage_folder(cfg, stages[name]), partial[name].get("onto")
         warm_start = None if onto is None else StudyLayout(cfg.output_dir).run(onto)
+        snapshot = find_snapshot(cfg, digest, name, partial[name])
         if warm_start is not None and not warm_start.is_dir():
-            raise SiriusDataError(f"{cfg.archive / PARTIAL_DIR / name}: it was saved over {onto}, which "
-                                  f"{cfg.output_dir} lacks")  # fmt: skip
-        copy_run(cfg.archive / PARTIAL_DIR / name, folder, Path(partial[name]["from"]), onto=warm_start)
+            raise SiriusDataError(f"{snapshot}: it was saved over {onto}, which {cfg.output_dir} lacks")
+        copy_run(snapshot, folder, Path(partial[name]["from"]), onto=warm_start)
         relink_last_checkpoints(folder)

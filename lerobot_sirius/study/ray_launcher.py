@@ -1,6 +1,6 @@
 """The Ray launcher (``--launcher=ray``): each stage a Ray task with the resources its config asks for.
 
-A task runs the stage exactly as a local worker process does (``scheduler.run_logged``: its log, its
+A task runs the stage exactly as a local worker process does (``local_launcher.run_logged``: its log, its
 marker once it has finished), in a Ray worker process of its own that exits afterwards, so no stage
 inherits another's torch or simulator state. The stages meet through the output folder, which every
 node must see at the same path (a shared file system, docs/study.md, "On a cluster"). Ray places the
@@ -15,8 +15,8 @@ from types import ModuleType
 from lerobot_sirius.ray_session import wait_any
 from lerobot_sirius.rounds.config import Method
 from lerobot_sirius.study.config import StudyConfig
+from lerobot_sirius.study.local_launcher import run_logged
 from lerobot_sirius.study.plan import Stage
-from lerobot_sirius.study.scheduler import run_logged
 
 # Exit code of a task whose worker process died (killed, out of memory) before it returned one.
 LOST = 1

@@ -9,12 +9,21 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any, ClassVar
 
 import draccus
 from lerobot.teleoperators.config import TeleoperatorConfig
 
 from lerobot_sirius.teleop.gated import GatedTeleoperator
+
+
+class Attention(StrEnum):
+    """What an operator watches (``--teleop.attention`` of the simulated operator)."""
+
+    ALWAYS = "always"
+    # Only during a help request and ``attention_frames`` after it (or while it drives).
+    ON_REQUEST = "on_request"
 
 
 @dataclass(kw_only=True)
@@ -26,6 +35,12 @@ class GatedTeleopConfig(TeleoperatorConfig, draccus.ChoiceRegistry):
     """
 
     _choice_registry: ClassVar[dict[str, Any]] = {}
+
+
+def waits_for_requests(teleop: TeleoperatorConfig) -> bool:
+    """Whether an operator watches only when the robot asks for help: the simulated operator's
+    ``attention``; a person at a device watches every frame."""
+    return getattr(teleop, "attention", Attention.ALWAYS) == Attention.ON_REQUEST
 
 
 def make_gated_teleoperator(config: GatedTeleopConfig) -> GatedTeleoperator:

@@ -52,7 +52,6 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, field
-from enum import StrEnum
 
 import numpy as np
 from lerobot.teleoperators.config import TeleoperatorConfig
@@ -60,6 +59,7 @@ from lerobot.teleoperators.config import TeleoperatorConfig
 from lerobot_sirius.envs.robosuite_env import ACTION_NAMES, RobosuiteEnv
 from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.experts import ExpertStyleConfig, make_expert
+from lerobot_sirius.teleop.config import Attention
 from lerobot_sirius.teleop.gated import GatedTeleoperator, OperatorCommand
 from lerobot_sirius.teleop.operator_trace import (
     HANDBACK,
@@ -76,14 +76,6 @@ TIME_SHORT = "time_short"
 FINAL_BOTTLENECK = "final_bottleneck"
 REPEAT_FAILURE = "repeat_failure"
 DROPPED = "dropped"
-
-
-class Attention(StrEnum):
-    """What the simulated operator watches."""
-
-    ALWAYS = "always"
-    # Only during a help request and ``attention_frames`` after it (or while it drives).
-    ON_REQUEST = "on_request"
 
 
 @TeleoperatorConfig.register_subclass("simulated")
