@@ -101,3 +101,16 @@ def test_reference_codes_are_mapped():
 def test_intervention_segments():
     assert intervention_segments(np.array([I, I, R, I, R, R, I, I])) == 3
     assert intervention_segments(np.array([R, R])) == 0
+
+
+def test_labels_of_several_datasets_join_with_their_episodes_renumbered():
+    from lerobot_sirius.data.frames import concat_labels
+    from lerobot_sirius.testing.datasets import frame_labels
+
+    first = frame_labels([[DataClass.ROBOT] * 3, [DataClass.INTV] * 2], rounds=[1, 1])
+    second = frame_labels([[DataClass.ROBOT, DataClass.INTV]], rounds=[2])
+    joined = concat_labels([first, second])
+    assert joined.episode_index.tolist() == [0, 0, 0, 1, 1, 2, 2]
+    assert joined.index.tolist() == list(range(7))
+    assert joined.frame_index.tolist() == [0, 1, 2, 0, 1, 0, 1]
+    assert joined.round.tolist() == [1] * 5 + [2] * 2 and joined.success is None

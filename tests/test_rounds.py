@@ -86,6 +86,7 @@ def test_tiny_run_writes_every_output(finished_run):
         "intervention_frequency_length",
         "timelines_round_001",
         "timelines_round_002",
+        "overview",
     ):
         image = Image.open(out / "plots" / f"{name}.png")
         assert image.width > 100 and image.height > 100

@@ -66,6 +66,32 @@ class FrameLabels:
         return self.select(np.isin(self.episode_index, np.asarray(episodes)))
 
 
+def concat_labels(parts: list[FrameLabels]) -> FrameLabels:
+    """The frames of several datasets as one, in order, their episodes and frames renumbered after the
+    ones before (each dataset numbers its own from 0). Optional columns are kept only where every part
+    has them."""
+
+    def joined(name: str, shift: list[int] | None = None) -> np.ndarray | None:
+        columns = [getattr(p, name) for p in parts]
+        if any(c is None for c in columns):
+            return None
+        if shift is not None:
+            columns = [c + k for c, k in zip(columns, shift, strict=True)]
+        return np.concatenate(columns)
+
+    episodes = np.cumsum([0] + [int(p.episode_index.max()) + 1 if len(p) else 0 for p in parts[:-1]])
+    frames = np.cumsum([0] + [int(p.index.max()) + 1 if len(p) else 0 for p in parts[:-1]])
+    return FrameLabels(
+        index=joined("index", frames.tolist()),
+        episode_index=joined("episode_index", episodes.tolist()),
+        frame_index=joined("frame_index"),
+        data_class=joined("data_class"),
+        round=joined("round"),
+        success=joined("success"),
+        handover=joined("handover"),
+    )
+
+
 @dataclass(frozen=True)
 class EpisodeTable:
     """One row per episode, in order of first appearance in the frame labels."""

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from lerobot_sirius.console import console_mode, inherit_console
+from lerobot_sirius.data.frames import concat_labels
 from lerobot_sirius.data.memory_store import merge_rounds
 from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.data.workload import workload
@@ -34,6 +35,7 @@ from lerobot_sirius.rounds.report import (
     RoundResult,
     plot_intervention_frequency_length,
     plot_intervention_ratio,
+    plot_overview,
     plot_success,
     write_results,
 )
@@ -201,6 +203,8 @@ def write_reports(
             save_timeline_figure(
                 labels, plots / f"timelines_round_{r:03d}.png", title=f"round {r}: interventions per episode"
             )
+        deployments = concat_labels([read_labels(source.round_dataset(r)) for r in range(1, cfg.rounds + 1)])
+        plot_overview(rows, deployments, plots / "overview.png")
     if cfg.rerun:
         write_recording(cfg, layout, source)
 

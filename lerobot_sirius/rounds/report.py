@@ -12,10 +12,13 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from lerobot_sirius.data.frames import FrameLabels
 from lerobot_sirius.formatting import format_table
 from lerobot_sirius.rounds.layout import write_atomic
+from lerobot_sirius.viz.figure import FigureConfig, class_legend, draw_timelines
 
 
 @dataclass
@@ -145,6 +148,10 @@ def _series(rows: list[RoundResult], name: str) -> tuple[np.ndarray, np.ndarray]
 
 def _save(fig: Figure, path: Path) -> Path:
     fig.tight_layout()
+    return _save_laid_out(fig, path)
+
+
+def _save_laid_out(fig: Figure, path: Path) -> Path:
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")  # written aside, then renamed into place
     fig.savefig(tmp, dpi=120)
     tmp.replace(path)
@@ -154,7 +161,28 @@ def _save(fig: Figure, path: Path) -> Path:
 def plot_success(rows: list[RoundResult], path: Path) -> Path:
     """Autonomous success (with 95 % CI) of the policy after each round, and team success per round."""
     fig = Figure(figsize=(5, 3.4))
-    ax = fig.add_subplot()
+    draw_success(fig.add_subplot(), rows)
+    return _save(fig, path)
+
+
+def plot_overview(rows: list[RoundResult], deployments: FrameLabels, path: Path) -> Path:
+    """What a run made, in one picture (the README's): success per round beside the intervention
+    timelines of every deployment round."""
+    config = FigureConfig()
+    episodes = int(np.unique(deployments.episode_index).size)
+    height = min(config.max_height_inches / 3, 2.0 + config.row_inches * episodes)
+    fig = Figure(figsize=(12, max(3.8, height)))
+    success, timelines = fig.subplots(1, 2, width_ratios=(1, 2))
+    draw_success(success, rows)
+    success.set_title("success after each round")
+    draw_timelines(timelines, deployments, config, "deployments: who controlled each frame")
+    class_legend(fig)
+    fig.tight_layout(rect=(0, config.legend_inches / fig.get_figheight(), 1, 1))
+    return _save_laid_out(fig, path)
+
+
+def draw_success(ax: Axes, rows: list[RoundResult]) -> None:
+    """Autonomous success with its 95 % CI per round, and team success, on ``ax``."""
     x = np.array([r.round for r in rows])
     y = np.array([r.success_rate for r in rows])
     err = np.array([[r.success_rate - r.success_ci[0], r.success_ci[1] - r.success_rate] for r in rows]).T
@@ -165,7 +193,6 @@ def plot_success(rows: list[RoundResult], path: Path) -> Path:
     ax.set(xlabel="round", ylabel="success rate", ylim=(-0.02, 1.02), xticks=x)
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
 
 
 def plot_intervention_ratio(rows: list[RoundResult], path: Path) -> Path:
