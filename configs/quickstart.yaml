@@ -42,10 +42,10 @@ eval:
   checkpoints: last
   n_episodes: 50
   n_workers: 2
-# The banner's run-time estimate at this config's batch (64) and threads (2), from the measured
-# quickstart (docs/benchmarks.md, "Recalibrated quickstart (sixth session)"): 768 k training windows
-# in 1015 s, and 50-trial evaluations of about 124 s on 2 workers (5 s per episode of the estimate's
-# 200 frames). The estimate guesses half of deployment.max_episodes per round, more than were needed.
+# The banner's run-time estimate at this config's batch (64) and threads (2), from the quickstart
+# measured on a fresh clone of 2466ff4 (docs/benchmarks.md, "Rounds: quickstart"): 768 k training
+# windows in 830 s, and 414 s of recording and evaluation, which the estimate counts as 165 episodes
+# of 200 frames (30 demos, half of deployment.max_episodes per round, 3 x 50 trials on 2 workers).
 pace:
-  env_steps_per_s: 40
-  train_samples_per_s: 750
+  env_steps_per_s: 80
+  train_samples_per_s: 925
