@@ -61,18 +61,17 @@ TINY = {
 }
 
 
+# The tiny ACT of the tests that build one in Python (the same sizes as the "act" flags above).
+TINY_ACT = {
+    "chunk_size": 8, "n_action_steps": 8, "dim_model": 32, "n_heads": 2, "dim_feedforward": 64,
+    "n_encoder_layers": 1, "n_decoder_layers": 1, "n_vae_encoder_layers": 1, "latent_dim": 8,
+}  # fmt: skip
+
+
 def tiny_config(kind: str, use_vae: bool = True):
     if kind == "act":
         return ACTConfig(
-            chunk_size=8,
-            n_action_steps=8,
-            dim_model=32,
-            n_heads=2,
-            dim_feedforward=64,
-            n_encoder_layers=1,
-            n_decoder_layers=1,
-            n_vae_encoder_layers=1,
-            latent_dim=8,
+            **TINY_ACT,
             use_vae=use_vae,
             input_features=INPUTS,
             output_features=OUTPUTS,
@@ -212,15 +211,7 @@ def saved_lift_act(path: Path) -> Path:
         ),
     }
     config = ACTConfig(
-        chunk_size=8,
-        n_action_steps=8,
-        dim_model=32,
-        n_heads=2,
-        dim_feedforward=64,
-        n_encoder_layers=1,
-        n_decoder_layers=1,
-        n_vae_encoder_layers=1,
-        latent_dim=8,
+        **TINY_ACT,
         input_features=inputs,
         output_features={"action": PolicyFeature(type=FeatureType.ACTION, shape=(7,))},
         device="cpu",

@@ -198,13 +198,11 @@ def write_reports(
     plot_intervention_ratio(rows, plots / "intervention_ratio.png")
     plot_intervention_frequency_length(rows, plots / "intervention_frequency_length.png")
     if cfg.rounds >= 1:
+        deployed = {r: read_labels(source.round_dataset(r)) for r in range(1, cfg.rounds + 1)}
         for r in sorted({1, cfg.rounds}):
-            labels = read_labels(source.round_dataset(r))
-            save_timeline_figure(
-                labels, plots / f"timelines_round_{r:03d}.png", title=f"round {r}: interventions per episode"
-            )
-        deployments = concat_labels([read_labels(source.round_dataset(r)) for r in range(1, cfg.rounds + 1)])
-        plot_overview(rows, deployments, plots / "overview.png")
+            title = f"round {r}: interventions per episode"
+            save_timeline_figure(deployed[r], plots / f"timelines_round_{r:03d}.png", title=title)
+        plot_overview(rows, concat_labels(list(deployed.values())), plots / "overview.png")
     if cfg.rerun:
         write_recording(cfg, layout, source)
 
