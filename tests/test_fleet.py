@@ -147,9 +147,17 @@ def test_fleet_flags_are_refused_where_they_cannot_work(tmp_path, weak_policy, c
         assert message in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
     rounds = ["rounds", f"--config_path={CONFIG}", f"--output_dir={tmp_path / 'run'}", "--fleet.robots=2"]
-    assert main([*rounds, "--teleop.attention=on_request"]) == 1
-    assert "--fleet.robots > 1 needs --risk.path=DIR (round 1's predictor)" in capsys.readouterr().err
+    refit_only = [*rounds, "--teleop.attention=on_request", "--risk.retrain=true"]
+    assert main(refit_only) == 1
+    assert "round 1's deployment: --fleet.robots > 1 needs --risk.path=DIR" in capsys.readouterr().err
     gated = [*rounds, f"--risk.path={fires}", "--teleop.attention=on_request"]
+    assert main([*gated, "--deployment.workers=2"]) == 1
+    assert (
+        "round 1's deployment: --fleet.robots > 1 steps its robots in one process: use --deployment.workers=1"
+        in (capsys.readouterr().err)
+    )
+    assert main([*rounds, "--risk.threshold=0.5"]) == 1
+    assert "--risk.threshold needs --risk.path=DIR or --risk.retrain=true" in capsys.readouterr().err
     assert main([*gated, f"--fleet.timeline={tmp_path / 't.json'}"]) == 1
     assert "--fleet.timeline is record's" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()

@@ -305,7 +305,7 @@ def test_the_so101_rounds_config_builds_its_devices_and_names_the_missing_port(t
         "rounds", f"--config_path={config}", f"--output_dir={tmp_path / 'run'}", "--policy.device=cpu",
         "--deployment.workers=2",
     ])  # fmt: skip
-    assert "--deployment.workers > 1 runs simulated episodes" in workers
+    assert "the warm-start demonstrations: --deployment.workers > 1 needs --env.type (simulation)" in workers
 
 
 ARM_URDF = """<?xml version="1.0"?>

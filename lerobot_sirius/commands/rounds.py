@@ -18,6 +18,7 @@ from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.rounds.pipeline import run_rounds
 from lerobot_sirius.rounds.plateau import plateau_text
 from lerobot_sirius.rounds.report import fleet_table, help_table, results_table
+from lerobot_sirius.rounds.sessions import check_sessions
 from lerobot_sirius.run_lock import run_lock
 
 CONFIG_PATH_FLAG = "--config_path="
@@ -35,7 +36,9 @@ def parse_args(argv: list[str]) -> RoundsConfig:
             args.append(arg.replace("--data.from=", "--data.from_dir=", 1))
     if config_path is not None and not Path(config_path).is_file():
         raise SiriusDataError(f"--config_path={config_path}: no such file")
-    return draccus.parse(config_class=RoundsConfig, config_path=config_path, args=args)
+    cfg = draccus.parse(config_class=RoundsConfig, config_path=config_path, args=args)
+    check_sessions(cfg)
+    return cfg
 
 
 def budget_text(cfg: RoundsConfig) -> str:

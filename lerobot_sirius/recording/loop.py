@@ -585,21 +585,6 @@ def record_episodes(s: Session, attempt: Callable[[Session], EpisodeOutcome] = n
     return summary
 
 
-def record(cfg: RecordConfig) -> dict:
-    """Record one session as configured; returns the summary (see ``summarize``)."""
-    # recording/parallel.py and recording/fleet.py build on this module's session, hence the imports here.
-    if cfg.workers > 1:
-        from lerobot_sirius.recording.parallel import record_in_parallel
-
-        return record_in_parallel(cfg)
-    if cfg.fleet.enabled:
-        from lerobot_sirius.recording.fleet import record_fleet
-
-        return record_fleet(cfg)
-    with open_session(cfg) as session:
-        return record_episodes(session)
-
-
 @contextlib.contextmanager
 def open_session(cfg: RecordConfig, buffer: EpisodeSink | None = None) -> Iterator[Session]:
     """The robot, operator, policy and writer of one session, connected, and closed again afterwards.

@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.risk.model import RiskModel
@@ -19,23 +20,34 @@ BELL = "\a"
 
 
 @dataclass
-class HelpConfig:
-    """``--risk.*`` of a deployment: the predictor folder and its threshold (default: the one it was
-    saved with, chosen for its training run's target recall)."""
+class PredictorChoice:
+    """``--risk.path`` and ``--risk.threshold``: the predictor a deployment asks for help with (a
+    risk-train ``pretrained_model``) and its firing threshold (default: the one it was saved with,
+    chosen for its training run's target recall). ``record`` and ``rounds`` both extend it."""
 
     path: Path | None = None
     threshold: float | None = None
-    # Store the help_request feature (false on every frame) even without a predictor, so that every
-    # session of a run (demonstrations, rounds before a predictor exists) has the same features.
-    flag: bool = False
+
+    # What may stand in for --risk.path, for the message when a threshold has no predictor.
+    SOURCES: ClassVar[str] = "--risk.path=DIR (a risk-train pretrained_model)"
 
     def __post_init__(self) -> None:
-        if self.threshold is not None and self.path is None:
-            raise SiriusDataError("--risk.threshold needs --risk.path=DIR (a risk-train pretrained_model)")
+        if self.threshold is not None and not self.enabled:
+            raise SiriusDataError(f"--risk.threshold needs {self.SOURCES}")
 
     @property
     def enabled(self) -> bool:
+        """Whether the deployment has a predictor to ask."""
         return self.path is not None
+
+
+@dataclass
+class HelpConfig(PredictorChoice):
+    """``--risk.*`` of one ``record`` session."""
+
+    # Store the help_request feature (false on every frame) even without a predictor, so that every
+    # session of a run (demonstrations, rounds before a predictor exists) has the same features.
+    flag: bool = False
 
     @property
     def stores_flag(self) -> bool:

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
+from typing import ClassVar
 
 from lerobot.configs.policies import PreTrainedConfig
 from lerobot.robots.config import RobotConfig
@@ -17,8 +18,9 @@ from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.policies.bc_rnn.configuration_bc_rnn import BCRNNConfig
 from lerobot_sirius.policy_loading import check_policy_path
 from lerobot_sirius.recording.config import FleetConfig
+from lerobot_sirius.risk.help import PredictorChoice
 from lerobot_sirius.risk.training import RiskConfig
-from lerobot_sirius.teleop.config import GatedTeleopConfig, waits_for_requests
+from lerobot_sirius.teleop.config import GatedTeleopConfig
 from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 
 
@@ -237,18 +239,18 @@ class RobotSessionConfig:
 
 
 @dataclass
-class RoundsRiskConfig:
-    """``--risk.*``: help requests in the run's deployments (docs/risk.md)."""
+class RoundsRiskConfig(PredictorChoice):
+    """``--risk.*``: help requests in the run's deployments (docs/risk.md). ``path`` is a fixed
+    predictor for every round, or for round 1 with ``retrain``; ``threshold`` applies to each round's
+    predictor (default: the one each was saved with)."""
 
-    # A fixed predictor (a risk-train pretrained_model) for every round, or for round 1 with retrain.
-    path: Path | None = None
-    # Firing threshold (default: the one each predictor was saved with).
-    threshold: float | None = None
     # Refit the predictor on memory r-1 before round r (r >= 2), like the policy; round 1 then deploys
     # with ``path``, or without requests (the operator watching every frame) when there is none.
     retrain: bool = False
     # How the predictor is fitted each round (``risk-train``'s ``--risk.*``).
     train: RiskConfig = field(default_factory=RiskConfig)
+
+    SOURCES: ClassVar[str] = "--risk.path=DIR or --risk.retrain=true"
 
     @property
     def enabled(self) -> bool:
@@ -302,25 +304,6 @@ class RoundsConfig:
             )
         if self.robot is not None and not self.dataset.single_task:
             raise SiriusDataError("a run on --robot.type needs --dataset.single_task='...' (the task)")
-        if self.robot is not None and self.deployment.workers > 1:
-            raise SiriusDataError("--deployment.workers > 1 runs simulated episodes: a robot records one")
-        if self.fleet.enabled:
-            self.check_fleet()
-
-    def check_fleet(self) -> None:
-        """A fleet round needs a predictor from round 1 on, operators that wait for its calls, and the
-        simulator."""
-        if self.robot is not None:
-            raise SiriusDataError("--fleet.robots > 1 runs simulated robots: not with --robot.type")
-        if self.risk.path is None or not waits_for_requests(self.teleop):
-            raise SiriusDataError(
-                "--fleet.robots > 1 needs --risk.path=DIR (round 1's predictor) and "
-                "--teleop.attention=on_request"
-            )
-        if self.deployment.workers > 1:
-            raise SiriusDataError(
-                "--fleet.robots > 1 steps its robots in one process: --deployment.workers=1"
-            )
         if self.fleet.timeline is not None:
             raise SiriusDataError(
                 "--fleet.timeline is record's: rounds writes each round's to "

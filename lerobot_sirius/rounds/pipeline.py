@@ -40,6 +40,7 @@ from lerobot_sirius.rounds.report import (
     write_results,
 )
 from lerobot_sirius.rounds.risk_stage import risk_stage
+from lerobot_sirius.rounds.sessions import check_sessions
 from lerobot_sirius.stopping import EXIT_CODES, Interrupted, worker_signals
 from lerobot_sirius.viz.figure import save_timeline_figure
 from lerobot_sirius.viz.session import VizConfig, visualize
@@ -103,6 +104,7 @@ def stop_workers(procs: list) -> None:
 
 def run_rounds(cfg: RoundsConfig) -> list[RoundResult]:
     """Run (or resume) the whole experiment and write its reports; returns the per-round rows."""
+    check_sessions(cfg)
     layout = RunLayout(Path(cfg.output_dir))
     source = RunLayout(Path(cfg.source_dir)) if cfg.source_dir is not None else layout
     start = time.perf_counter()

@@ -9,44 +9,16 @@ no predictor raises no requests, so the simulated operator then watches every fr
 
 from __future__ import annotations
 
-import dataclasses
 import time
-from pathlib import Path
 
-from lerobot_sirius.risk.help import HelpConfig
 from lerobot_sirius.risk.training import PRETRAINED_DIR, RiskDatasetConfig, RiskTrainConfig, train_risk
 from lerobot_sirius.rounds.config import RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout
-from lerobot_sirius.teleop.config import Attention, GatedTeleopConfig, waits_for_requests
+from lerobot_sirius.rounds.sessions import refitted
 
 
 def risk_stage(r: int) -> str:
     return f"risk_{r:03d}"
-
-
-def refitted(cfg: RoundsConfig, r: int) -> bool:
-    """Whether round ``r`` deploys a predictor refitted on the run's own memory."""
-    return cfg.risk.retrain and r >= 2
-
-
-def round_predictor(cfg: RoundsConfig, layout: RunLayout, r: int) -> Path | None:
-    """The predictor folder round ``r`` deploys with (None: no requests)."""
-    if refitted(cfg, r):
-        return layout.risk_run(r) / PRETRAINED_DIR
-    return cfg.risk.path if r >= 1 else None
-
-
-def round_help(cfg: RoundsConfig, layout: RunLayout, r: int) -> HelpConfig:
-    """``record``'s ``--risk.*`` for round ``r``: every session of a run with requests stores the flag."""
-    path = round_predictor(cfg, layout, r)
-    return HelpConfig(path=path, threshold=cfg.risk.threshold if path else None, flag=cfg.risk.enabled)
-
-
-def round_teleop(teleop: GatedTeleopConfig, help_cfg: HelpConfig) -> GatedTeleopConfig:
-    """The operator of a round: one that waits for requests watches every frame when none can come."""
-    if waits_for_requests(teleop) and not help_cfg.enabled:
-        return dataclasses.replace(teleop, attention=Attention.ALWAYS)
-    return teleop
 
 
 def ensure_risk(cfg: RoundsConfig, layout: RunLayout, r: int) -> None:

@@ -31,20 +31,19 @@ from lerobot_sirius.data.round_dataset import load_info, read_episodes, read_lab
 from lerobot_sirius.data.weighting import compute_weights, relabel
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.evaluation import evaluate, wilson_interval
-from lerobot_sirius.recording.config import FleetConfig, RecordConfig, RecordDatasetConfig, StopConfig
+from lerobot_sirius.recording.config import FleetConfig
+from lerobot_sirius.recording.dispatch import record
 from lerobot_sirius.recording.fleet import fleet_metrics
-from lerobot_sirius.recording.loop import record
 from lerobot_sirius.recording.writer import killed_in_creation
-from lerobot_sirius.references import PolicyRef, local_repo_id
-from lerobot_sirius.risk.help import HelpConfig
+from lerobot_sirius.references import local_repo_id
 from lerobot_sirius.rounds.config import CheckpointChoice, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
-from lerobot_sirius.rounds.risk_stage import ensure_risk, round_help, round_teleop
+from lerobot_sirius.rounds.risk_stage import ensure_risk
+from lerobot_sirius.rounds.sessions import record_config, session_config, session_dataset
 from lerobot_sirius.statistics import mean_per_state, paired_difference, t_interval
 from lerobot_sirius.stopping import EXIT_CODES, Interrupted
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
 
-ROUND_SEED_STRIDE = 10_000
 # The key of a cached checkpoint evaluation that names the weights it measured.
 WEIGHTS_KEY = "weights_sha256"
 
@@ -70,65 +69,15 @@ def eval_stage(k: int) -> str:
     return f"eval_policy_{k:03d}"
 
 
+def discard_killed(root: Path) -> None:
+    """Remove a round dataset whose creation was killed before its first episode, so it is made anew."""
+    if root.exists() and killed_in_creation(root):
+        shutil.rmtree(root)
+
+
 def recorded_episodes(root: Path) -> int:
     """Episodes already saved in a (possibly unfinished) round dataset."""
     return 0 if killed_in_creation(root) else int(load_info(root)["total_episodes"])
-
-
-def session_dataset(cfg: RoundsConfig, root: Path, name: str, episodes: int, r: int) -> RecordDatasetConfig:
-    """Where and how a record session of the run writes: the simulator's fps and cameras, or the real
-    robot's ``--dataset.*`` settings (task, fps, episode and reset times)."""
-    common = {"repo_id": local_repo_id(f"{cfg.output_dir.name}_{name}"), "root": root,
-              "num_episodes": episodes, "round": r}  # fmt: skip
-    if cfg.robot is None:
-        return RecordDatasetConfig(**common, fps=cfg.env.fps, video=bool(cfg.env.cameras))
-    robot = cfg.dataset
-    return RecordDatasetConfig(
-        **common, fps=robot.fps, video=robot.video, single_task=robot.single_task,
-        episode_time_s=robot.episode_time_s, reset_time_s=robot.reset_time_s,
-    )  # fmt: skip
-
-
-def session_config(
-    cfg: RoundsConfig,
-    dataset: RecordDatasetConfig,
-    policy: Path | None,
-    risk: HelpConfig | None = None,
-    **options,
-) -> RecordConfig:
-    """A ``lerobot-sirius record`` session of the run: in the simulator, or on the run's robot."""
-    risk = risk or HelpConfig()
-    teleop = round_teleop(dataclasses.replace(cfg.teleop), risk)
-    if hasattr(teleop, "task") and cfg.robot is None:
-        teleop.task = cfg.env.task
-    if dataset.root.exists() and killed_in_creation(dataset.root):
-        shutil.rmtree(dataset.root)
-    return RecordConfig(
-        env=cfg.env if cfg.robot is None else None,
-        robot=cfg.robot,
-        teleop=teleop,
-        policy=PolicyRef(path=policy, device=cfg.policy.device or "cpu"),
-        dataset=dataset,
-        resume=dataset.root.exists(),
-        risk=risk,
-        **options,
-    )
-
-
-def record_config(
-    cfg: RoundsConfig, layout: RunLayout, r: int, episodes: int, policy: Path | None, stop_intv: int | None
-) -> RecordConfig:
-    """A ``lerobot-sirius record`` session appending to round ``r``'s dataset; failures are dropped."""
-    dataset = session_dataset(cfg, layout.round_dataset(r), f"round_{r:03d}", episodes, r)
-    dataset.keep_failed = False
-    stop = StopConfig(intv_frames=stop_intv)
-    seed = cfg.seed + ROUND_SEED_STRIDE * r
-    help_cfg, log = round_help(cfg, layout, r), layout.outcomes(r)
-    fleet = dataclasses.replace(cfg.fleet, timeline=layout.fleet_timeline(r)) if r >= 1 else FleetConfig()
-    return session_config(
-        cfg, dataset, policy, help_cfg, stop=stop, seed=seed, outcomes_log=log,
-        workers=cfg.deployment.workers, fleet=fleet,
-    )  # fmt: skip
 
 
 def finish(layout: RunLayout, stage: str, info: dict, outputs: list[Path], line: str) -> None:
@@ -195,6 +144,7 @@ def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
         else:
             missing = cfg.warm_start.num_demos - recorded_episodes(root)
             if missing > 0:
+                discard_killed(root)
                 summary = record(record_config(cfg, layout, 0, missing, None, None))
                 check_recording(summary, stage)
                 if recorded_episodes(root) < cfg.warm_start.num_demos:
@@ -235,6 +185,7 @@ def ensure_deployment(cfg: RoundsConfig, layout: RunLayout, r: int, k: int) -> N
         ensure_risk(cfg, layout, r)
         start = time.perf_counter()
         if not round_finished(cfg, root, target):
+            discard_killed(root)
             summary = record(record_config(cfg, layout, r, cap - recorded_episodes(root), policy, target))
             check_recording(summary, stage)
             if not round_finished(cfg, root, target):
@@ -359,6 +310,7 @@ def judged_trials(cfg: RoundsConfig, path: Path, n_episodes: int, seed: int) -> 
     done = recorded_episodes(root)
     start = time.perf_counter()
     if done < n_episodes:
+        discard_killed(root)
         dataset = session_dataset(cfg, root, f"trials_{name}", n_episodes - done, 1)
         summary = record(session_config(cfg, dataset, path, judge_only=True, seed=seed + done))
         check_recording(summary, f"evaluation of {path}")

@@ -19,6 +19,7 @@ from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.policies.iql.configuration_iql import IQLConfig
 from lerobot_sirius.ray_session import RayConfig
 from lerobot_sirius.rounds.config import Method, RoundsConfig
+from lerobot_sirius.rounds.sessions import check_sessions
 
 
 class Launcher(StrEnum):
@@ -196,6 +197,10 @@ class StudyConfig:
             raise SiriusDataError("--base: a study runs in simulation and records its own rounds")
         if self.base.rounds < 1:
             raise SiriusDataError(f"--base.rounds={self.base.rounds}: a study needs at least one round")
+        try:
+            check_sessions(self.base)
+        except SiriusDataError as error:
+            raise SiriusDataError(f"--base: {error}") from None
 
     def wants(self, part: Part, stage: str) -> bool:
         """Whether ``--only`` names this stage or its part."""

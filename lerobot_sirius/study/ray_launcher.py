@@ -19,7 +19,7 @@ from lerobot_sirius.study.local_launcher import run_logged
 from lerobot_sirius.study.plan import Stage
 
 # Exit code of a task whose worker process died (killed, out of memory) before it returned one.
-LOST = 1
+LOST_WORKER_EXIT_CODE = 1
 
 
 def stage_resources(cfg: StudyConfig, stage: Stage) -> dict[str, float]:
@@ -74,7 +74,7 @@ class RayLauncher:
             try:
                 ended.append((stage, self.ray.get(ref)))
             except self.ray.exceptions.RayError:
-                ended.append((stage, LOST))
+                ended.append((stage, LOST_WORKER_EXIT_CODE))
         return ended
 
     def stop(self) -> None:
