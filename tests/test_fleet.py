@@ -163,17 +163,29 @@ def test_fleet_flags_are_refused_where_they_cannot_work(tmp_path, weak_policy, c
     assert not (tmp_path / "run").exists()
 
 
-def test_a_rounds_run_deploys_on_a_fleet_and_reports_it_per_robot(tmp_path):
-    out, fires = tmp_path / "run", constant_risk(tmp_path / "fires", 10.0)
+def test_a_rounds_run_deploys_on_a_fleet_and_reports_it_per_robot(tmp_path, capsys):
+    """Demonstrations recorded before any predictor existed (so without ``help_request``) warm-start a
+    fleet run whose rounds store it: the common order of work."""
+    out, fires, demos = tmp_path / "run", constant_risk(tmp_path / "fires", 10.0), tmp_path / "demos"
+    record = ["record", "--env.type=robosuite", "--env.task=Lift", "--env.episode_length=120",
+              "--teleop.type=simulated", f"--dataset.root={demos}", "--dataset.num_episodes=3"]  # fmt: skip
+    assert main(record) == 0
+    capsys.readouterr()
+    info = json.loads((demos / "meta" / "info.json").read_text())
+    assert "help_request" not in info["features"]
     flags = ["--rounds=1", "--train.steps=20", "--eval.n_episodes=2", "--rerun=false",
              "--deployment.num_episodes=3", "--fleet.robots=2", "--fleet.operators=1", f"--risk.path={fires}",
-             "--teleop.attention=on_request"]  # fmt: skip
+             "--teleop.attention=on_request", f"--warm_start.dataset={demos}"]  # fmt: skip
     done = subprocess.run(rounds_command(out, *flags), capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     layout = RunLayout(out)
+    demo_columns = read_columns(layout.round_dataset(0), ["help_request"])
+    assert len(demo_columns["help_request"]) == info["total_frames"] and not np.any(
+        demo_columns["help_request"]
+    )
+    assert json.loads(layout.results.read_text())["rounds"][0]["memory_episodes"] == 3
     log = [json.loads(line) for line in layout.outcomes(1).read_text().splitlines()]
     assert {e["robot"] for e in log} == {0, 1}
-    assert "robot" not in json.loads(layout.outcomes(0).read_text().splitlines()[0])  # demos: one robot
     fleet = json.loads(layout.results.read_text())["rounds"][1]["fleet"]
     assert fleet["robots"] == 2 and fleet["operators"] == 1 and fleet["attempts"] == len(log)
     assert sum(r["attempts"] for r in fleet["per_robot"]) == len(log)

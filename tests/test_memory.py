@@ -5,10 +5,11 @@ import pytest
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
+from lerobot_sirius.data.importing import add_help_request
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.memory import MemoryConfig, plan_memory
 from lerobot_sirius.data.memory_store import materialize, merge_rounds
-from lerobot_sirius.data.round_dataset import read_episodes, read_labels
+from lerobot_sirius.data.round_dataset import read_columns, read_episodes, read_labels
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.testing.datasets import write_dataset
 
@@ -158,3 +159,26 @@ def test_merge_of_multi_file_rounds_can_be_evicted(tmp_path):
     out = materialize(merged, p, tmp_path / "memory")
     assert read_episodes(out).length.tolist() == [5, 5, 6, 4]
     assert LeRobotDataset("local/memory", root=out).num_episodes == 4
+
+
+def test_a_merge_names_both_datasets_and_the_features_that_differ(tmp_path):
+    r0 = write_dataset(tmp_path / "r0", EPISODES[:2], rounds=[0, 0])
+    r1 = add_help_request(
+        write_dataset(tmp_path / "r1", EPISODES[2:], rounds=[1, 1, 2, 2], seed=1), tmp_path / "r1h"
+    )
+    with pytest.raises(SiriusDataError) as refused:
+        merge_rounds([r0, r1], tmp_path / "merged")
+    assert str(refused.value) == (
+        f"cannot merge {r0} and {r1}: their features differ (only in {r1}: ['help_request'])"
+    )
+    assert not (tmp_path / "merged").exists()
+    merged = merge_rounds([add_help_request(r0, tmp_path / "r0h"), r1], tmp_path / "merged")
+    assert read_columns(merged, ["help_request"])["help_request"].sum() == 0
+    assert (
+        read_labels(merged).data_class.tolist()
+        == read_labels(r0).data_class.tolist() + read_labels(r1).data_class.tolist()
+    )
+    evicted = materialize(
+        merged, plan_memory(read_episodes(merged), MemoryConfig(capacity=4)), tmp_path / "m"
+    )
+    assert LeRobotDataset("local/m", root=evicted).num_episodes == 4

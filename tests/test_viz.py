@@ -20,6 +20,7 @@ from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.data.workload import workload_by_round
 from lerobot_sirius.viz.blueprint import viz_blueprint
 from lerobot_sirius.viz.figure import timeline_figure
+from lerobot_sirius.viz.layout import TimelineLayout, timeline_extent
 from lerobot_sirius.viz.metrics import WORKLOAD_METRICS, metric_entity, workload_series
 from lerobot_sirius.viz.rollout import CLASS_ENTITY, INTERVENTION_ENTITY, rollout_entity, series_features
 from lerobot_sirius.viz.timelines import round_entity
@@ -68,14 +69,25 @@ def test_timelines_hold_every_frame_class_row_by_row(root, saved):
     assert len({v["color"] for v in info.values()}) == len(DataClass)
 
 
-def test_workload_series_match_workload_module(root, saved):
+def tensor_values(column) -> list:
+    """The flat values of a tensor component as rerun's readers return it (one struct, or its buffer)."""
+    value = (
+        column[0] if isinstance(column, list) and len(column) == 1 and isinstance(column[0], dict) else column
+    )
+    buffer = value["buffer"] if isinstance(value, dict) else value
+    return list(next(iter(buffer.values())) if isinstance(buffer, dict) else buffer)
+
+
+def test_workload_bar_charts_match_workload_module(root, saved):
     recording, _, _ = saved
     by_round = workload_by_round(read_episodes(root))
     for name in WORKLOAD_METRICS:
-        rounds, values = indexed(recording, f"/{metric_entity(name)}", "Scalars:scalars", "round")
+        chart = static_row(recording, f"/{metric_entity(name)}")
         expected = {r: getattr(w, name) for r, w in by_round.items() if getattr(w, name) is not None}
-        assert rounds.tolist() == sorted(expected) == [1, 2]
-        np.testing.assert_allclose([v[0] for v in values], [expected[r] for r in sorted(expected)])
+        assert tensor_values(chart["BarChart:abscissa"]) == sorted(expected) == [1, 2]
+        np.testing.assert_allclose(
+            tensor_values(chart["BarChart:values"]), [expected[r] for r in sorted(expected)]
+        )
     ratio = by_round[2].intervention_ratio
     assert ratio == pytest.approx(2 / 28)
 
@@ -169,32 +181,75 @@ def test_png_has_one_row_per_episode(root, saved):
     assert bar_rows(last, 0.5) == sum(r == 2 for r, _, _ in EPISODES)
 
 
+def layout_views(container) -> list:
+    """Every view under ``container``, through nested containers and tabs."""
+    views = []
+    for item in container.contents:
+        views += [item] if hasattr(item, "origin") else layout_views(item)
+    return views
+
+
 def view_origins(container) -> dict[str, str]:
     """Origin of every view under ``container``, by the view's class (e.g. ``TimeSeries``)."""
-    found: dict[str, str] = {}
-    for item in container.contents:
-        if hasattr(item, "origin"):
-            found[str(item.origin)] = item.class_identifier
-        else:
-            found.update(view_origins(item))
-    return found
+    return {str(view.origin): view.class_identifier for view in layout_views(container)}
+
+
+def shown_entities(view) -> list[str]:
+    """The entities a view draws: its listed contents, else its origin (with what lies under it)."""
+    contents = view.contents if isinstance(view.contents, list) else [view.origin]
+    return ["/" + str(entity).strip("/") for entity in contents]
 
 
 def test_blueprint_lays_out_every_stream(root):
     series = series_features(LeRobotDatasetMetadata("local/rounds", root=root))
-    metrics = workload_series(read_episodes(root))
+    episodes = read_episodes(root)
+    metrics = workload_series(episodes)
     assert list(metrics) == list(WORKLOAD_METRICS)
-    blueprint = viz_blueprint(metrics, [CAMERA], series, rollout=True)
+    blueprint = viz_blueprint(metrics, [CAMERA], series, True, timeline_extent(episodes, TimelineLayout()))
     views = view_origins(blueprint.root_container)
     assert views.pop("timelines") == "2D"
     assert {views.pop(metric_entity(m)) for m in WORKLOAD_METRICS} == {"BarChart"}
     assert views.pop(rollout_entity(CAMERA)) == "2D"
     assert {views.pop(rollout_entity(k)) for k in series} == {"TimeSeries"}
+    assert views == {"/": "TimeSeries"}  # class and intervention flag
     assert set(series) == {"observation.state", "action", "next.success"}
     assert blueprint.time_panel.timeline == "index"
-    assert "rollout" not in str(
-        view_origins(viz_blueprint([], [CAMERA], series, rollout=False).root_container)
+    timelines_only = viz_blueprint({}, [CAMERA], series, False, timeline_extent(episodes, TimelineLayout()))
+    assert "rollout" not in str(view_origins(timelines_only.root_container))
+
+
+def test_every_view_of_the_default_layout_has_something_to_show(root, saved):
+    """A view shows static data, or data on the time panel's timeline; a time-series view plots against
+    that timeline only, so a series on another timeline would leave it empty."""
+    recording, _, _ = saved
+    episodes = read_episodes(root)
+    series = series_features(LeRobotDatasetMetadata("local/rounds", root=root))
+    blueprint = viz_blueprint(
+        workload_series(episodes), [CAMERA], series, True, timeline_extent(episodes, TimelineLayout())
     )
+    timeline, logged = blueprint.time_panel.timeline, entity_paths(recording)
+    for view in layout_views(blueprint.root_container):
+        for entity in shown_entities(view):
+            assert any(path == entity or path.startswith(entity.rstrip("/") + "/") for path in logged), entity
+            if view.class_identifier == "TimeSeries":
+                frames, values = indexed(recording, entity, "Scalars:scalars", timeline)
+                assert len(frames) == len(values) > 0, f"{view.name}: nothing on the {timeline} timeline"
+
+
+def test_the_timelines_view_frames_every_row_and_the_round_names(root, saved):
+    recording, _, _ = saved
+    episodes = read_episodes(root)
+    layout = TimelineLayout()
+    (x0, x1), (y0, y1) = timeline_extent(episodes, layout)
+    assert (x1 - x0) / (y1 - y0) == pytest.approx(layout.aspect)
+    for r in np.unique(episodes.round):
+        boxes = static_row(recording, f"/{round_entity(r)}")
+        top = np.array(boxes["Boxes2D:centers"]) + np.array(boxes["Boxes2D:half_sizes"])
+        bottom = np.array(boxes["Boxes2D:centers"]) - np.array(boxes["Boxes2D:half_sizes"])
+        assert bottom.min(axis=0).tolist() >= [0.0, y0] and top[:, 1].max() <= y1
+        assert top[:, 0].max() <= x1
+        (name,) = static_row(recording, f"/{round_entity(r)}/label")["Points2D:labels"]
+        assert name == ("round 0 (demonstrations)" if r == 0 else f"round {r}")
 
 
 def test_image_cameras_are_logged_per_frame(tmp_path):

@@ -7,7 +7,7 @@ the person's frames (INTV) from the policy's (ROBOT), PREINTV is derived from th
 time, and the round number is the caller's. Importing adds the ``class`` and ``round`` columns with
 LeRobot's own ``dataset_tools.add_features``, which copies the data, videos and metadata and keeps
 every recorded feature as it is; nothing is re-encoded. The labels' per-episode stats are then
-written into the episodes metadata (:func:`write_label_stats`). The result trains, evaluates and
+written into the episodes metadata (:func:`write_feature_stats`). The result trains, evaluates and
 enters the memory like a dataset that ``lerobot-sirius record`` wrote.
 """
 
@@ -22,9 +22,15 @@ from lerobot.datasets.compute_stats import compute_episode_stats
 from lerobot.datasets.dataset_tools import add_features
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_sirius.data.keys import CLASS_FEATURE, INTERVENTION_FEATURE, ROUND_FEATURE
+from lerobot_sirius.data.keys import CLASS_FEATURE, HELP_REQUEST_FEATURE, INTERVENTION_FEATURE, ROUND_FEATURE
 from lerobot_sirius.data.labels import DataClass, relabel_episodes
-from lerobot_sirius.data.round_dataset import DEFAULT_PREINTV_FRAMES, LABEL_FEATURES, load_info, read_columns
+from lerobot_sirius.data.round_dataset import (
+    DEFAULT_PREINTV_FRAMES,
+    HELP_FEATURES,
+    LABEL_FEATURES,
+    load_info,
+    read_columns,
+)
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import local_repo_id
 
@@ -32,6 +38,11 @@ from lerobot_sirius.references import local_repo_id
 def is_round_dataset(root: Path) -> bool:
     """Whether the dataset at ``root`` already carries the Sirius labels."""
     return CLASS_FEATURE in load_info(root)["features"]
+
+
+def has_help_request(root: Path) -> bool:
+    """Whether the dataset at ``root`` stores the robot's help requests."""
+    return HELP_REQUEST_FEATURE in load_info(root)["features"]
 
 
 def is_dagger_dataset(root: Path) -> bool:
@@ -59,7 +70,24 @@ def write_labelled(
         name: (columns[name].astype(np.int64).reshape(-1, 1), info) for name, info in LABEL_FEATURES.items()
     }
     add_features(source, labels, output_dir=output, repo_id=output_repo_id or local_repo_id(output))
-    write_label_stats(output, columns)
+    write_feature_stats(output, columns, LABEL_FEATURES)
+    return output
+
+
+def add_help_request(root: Path, output: Path) -> Path:
+    """Copy the round dataset at ``root`` to ``output`` with ``help_request`` false on every frame.
+
+    A session recorded without a predictor (demonstrations recorded before one was trained) then has
+    the features of the sessions of a run with help requests, so the memory can merge them.
+    """
+    if output.exists():
+        raise SiriusDataError(f"{output}: already exists; choose another folder")
+    values = np.zeros(load_info(root)["total_frames"], dtype=bool)
+    spec = {HELP_REQUEST_FEATURE: (values.reshape(-1, 1), HELP_FEATURES[HELP_REQUEST_FEATURE])}
+    add_features(
+        LeRobotDataset(local_repo_id(root), root=root), spec, output_dir=output, repo_id=local_repo_id(output)
+    )
+    write_feature_stats(output, {HELP_REQUEST_FEATURE: values}, HELP_FEATURES)
     return output
 
 
@@ -67,8 +95,9 @@ def write_labelled(
 TYPED_LIKE = "index"
 
 
-def write_label_stats(root: Path, columns: dict[str, np.ndarray]) -> None:
-    """Each episode's stats of the label ``columns`` (one value per frame) in the episodes metadata.
+def write_feature_stats(root: Path, columns: dict[str, np.ndarray], specs: dict[str, dict]) -> None:
+    """Each episode's stats of the added ``columns`` (one value per frame, described by ``specs``) in
+    the episodes metadata.
 
     ``add_features`` leaves them out: LeRobot 0.7 copies the episodes metadata without stats for the
     features it adds (0.4.4 kept whatever stale columns the source had), and 0.7's
@@ -78,7 +107,7 @@ def write_label_stats(root: Path, columns: dict[str, np.ndarray]) -> None:
     versions").
     """
     frames = read_columns(root, ["episode_index"])["episode_index"]
-    features = {name: LABEL_FEATURES[name] for name in columns}
+    features = {name: specs[name] for name in columns}
     for path in sorted((root / "meta" / "episodes").glob("chunk-*/file-*.parquet")):
         table = pq.read_table(path)
         rows = []
@@ -93,9 +122,11 @@ def write_label_stats(root: Path, columns: dict[str, np.ndarray]) -> None:
 
 def set_stats_column(table: pa.Table, key: str, values: list[np.ndarray]) -> pa.Table:
     """``table`` with column ``key`` (one stat, one row per episode) set or added, typed like the
-    same stat of :data:`TYPED_LIKE`."""
+    same stat of :data:`TYPED_LIKE` (or as bools, for a bool feature's min and max)."""
     stat = key.rsplit("/", 1)[1]
     like = table.schema.field(f"stats/{TYPED_LIKE}/{stat}").type
+    if np.asarray(values[0]).dtype == bool:  # LeRobot keeps a bool feature's min and max as bools
+        like = pa.list_(pa.bool_())
     column = pa.array([np.asarray(value).reshape(-1).tolist() for value in values], type=like)
     if key in table.column_names:
         return table.set_column(table.column_names.index(key), key, column)

@@ -50,6 +50,8 @@ def merge_rounds(roots: list[str | Path], output_root: str | Path, repo_id: str 
     if output_root.exists():
         raise SiriusDataError(f"{output_root}: output already exists; choose another --output.root")
     datasets = [open_dataset(root) for root in roots]
+    for other in roots[1:]:
+        check_same_features(Path(roots[0]), Path(other))
     if len(datasets) == 1:
         shutil.copytree(datasets[0].root, output_root)
     else:
@@ -58,6 +60,23 @@ def merge_rounds(roots: list[str | Path], output_root: str | Path, repo_id: str 
             dataset_tools.merge_datasets(datasets, repo, output_dir=output_root)
         relocate_episode_metadata(output_root)
     return output_root
+
+
+def feature_layout(root: Path) -> dict[str, tuple[str, tuple[int, ...]]]:
+    """Each feature's dtype and shape: what LeRobot's merge needs to be the same in every source."""
+    return {name: (spec["dtype"], tuple(spec["shape"])) for name, spec in load_info(root)["features"].items()}
+
+
+def check_same_features(first: Path, other: Path) -> None:
+    """One line naming both datasets and every feature that one lacks or stores differently."""
+    a, b = feature_layout(first), feature_layout(other)
+    if a == b:
+        return
+    parts = [f"only in {first}: {sorted(a.keys() - b.keys())}"] if a.keys() - b.keys() else []
+    parts += [f"only in {other}: {sorted(b.keys() - a.keys())}"] if b.keys() - a.keys() else []
+    changed = sorted(name for name in a.keys() & b.keys() if a[name] != b[name])
+    parts += [f"stored differently: {', '.join(f'{n} {a[n]} vs {b[n]}' for n in changed)}"] if changed else []
+    raise SiriusDataError(f"cannot merge {first} and {other}: their features differ ({'; '.join(parts)})")
 
 
 def relocate_episode_metadata(root: Path) -> None:

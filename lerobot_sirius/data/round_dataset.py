@@ -20,7 +20,13 @@ from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
 from lerobot_sirius.compat import episode_buffer
 from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
-from lerobot_sirius.data.keys import CLASS_FEATURE, HANDOVER_FEATURE, ROUND_FEATURE, SUCCESS_FEATURE
+from lerobot_sirius.data.keys import (
+    CLASS_FEATURE,
+    HANDOVER_FEATURE,
+    HELP_REQUEST_FEATURE,
+    ROUND_FEATURE,
+    SUCCESS_FEATURE,
+)
 from lerobot_sirius.data.labels import DataClass, relabel_preintv, validate_codes
 from lerobot_sirius.data.video import keep_scheduling
 from lerobot_sirius.errors import SiriusDataError
@@ -29,6 +35,8 @@ LABEL_FEATURES: dict[str, dict] = {
     CLASS_FEATURE: {"dtype": "int64", "shape": (1,), "names": None},
     ROUND_FEATURE: {"dtype": "int64", "shape": (1,), "names": None},
 }
+# Stored by every session of a run with help requests, false where no predictor asked (risk/help.py).
+HELP_FEATURES: dict[str, dict] = {HELP_REQUEST_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
 DEFAULT_PREINTV_FRAMES = 15
 # An atomic copy of meta/info.json as of the last sealed episode (written by the recording writer).
 SEALED_INFO = "info.sealed.json"

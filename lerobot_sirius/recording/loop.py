@@ -45,7 +45,7 @@ from lerobot_sirius.compat import (
 from lerobot_sirius.console import is_quiet
 from lerobot_sirius.data.keys import HANDOVER_FEATURE, HELP_REQUEST_FEATURE, SUCCESS_FEATURE
 from lerobot_sirius.data.labels import CLASS_LABELS, NUM_CLASSES, DataClass
-from lerobot_sirius.data.round_dataset import read_labels
+from lerobot_sirius.data.round_dataset import HELP_FEATURES, read_labels
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.hardware import device_errors, device_label
@@ -68,7 +68,6 @@ OUTCOME_FEATURES: dict[str, dict] = {
     SUCCESS_FEATURE: {"dtype": "bool", "shape": (1,), "names": None},
 }
 HANDOVER_FEATURES: dict[str, dict] = {HANDOVER_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
-HELP_FEATURES: dict[str, dict] = {HELP_REQUEST_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
 # Episode end reasons that keep the episode; "rerecord" and "interrupt" discard it.
 SAVED_REASONS = ("success", "failure", "horizon", "operator_end", "stop")
 KEYBOARD_BINDINGS = {

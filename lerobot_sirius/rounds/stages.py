@@ -24,7 +24,12 @@ from lerobot.configs.policies import PreTrainedConfig
 from lerobot.utils.constants import CHECKPOINTS_DIR, PRETRAINED_MODEL_DIR
 
 from lerobot_sirius.compat import update_last_checkpoint
-from lerobot_sirius.data.importing import import_demonstrations, is_round_dataset
+from lerobot_sirius.data.importing import (
+    add_help_request,
+    has_help_request,
+    import_demonstrations,
+    is_round_dataset,
+)
 from lerobot_sirius.data.memory import MemoryConfig
 from lerobot_sirius.data.memory_store import update_memory
 from lerobot_sirius.data.round_dataset import load_info, read_episodes, read_labels
@@ -39,7 +44,7 @@ from lerobot_sirius.references import local_repo_id
 from lerobot_sirius.rounds.config import CheckpointChoice, RoundsConfig
 from lerobot_sirius.rounds.layout import RunLayout, write_atomic
 from lerobot_sirius.rounds.risk_stage import ensure_risk
-from lerobot_sirius.rounds.sessions import record_config, session_config, session_dataset
+from lerobot_sirius.rounds.sessions import record_config, round_help, session_config, session_dataset
 from lerobot_sirius.statistics import mean_per_state, paired_difference, t_interval
 from lerobot_sirius.stopping import EXIT_CODES, Interrupted
 from lerobot_sirius.training import TrainConfig, TrainDatasetConfig, train
@@ -127,6 +132,21 @@ def round_info(layout: RunLayout, r: int, fleet: FleetConfig | None = None) -> d
     }
 
 
+def copy_demonstrations(given: Path, root: Path, help_request: bool) -> None:
+    """The warm-start dataset as round 0 at ``root``: copied, or imported when it is not labelled yet,
+    with ``help_request`` (false) added when the run's sessions store it and the dataset does not."""
+    shutil.rmtree(root, ignore_errors=True)
+    plain = root.with_name(root.name + ".plain") if help_request and not has_help_request(given) else root
+    shutil.rmtree(plain, ignore_errors=True)
+    if is_round_dataset(given):
+        shutil.copytree(given, plain)
+    else:
+        import_demonstrations(given, local_repo_id(given), plain)
+    if plain != root:
+        add_help_request(plain, root)
+        shutil.rmtree(plain)
+
+
 def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
     """Round 0: record the warm-start demonstrations (or copy the given demo dataset)."""
     stage, root = record_stage(0), layout.round_dataset(0)
@@ -136,11 +156,7 @@ def ensure_demos(cfg: RoundsConfig, layout: RunLayout) -> None:
         start = time.perf_counter()
         given = cfg.warm_start.dataset
         if given is not None:
-            shutil.rmtree(root, ignore_errors=True)
-            if is_round_dataset(given):
-                shutil.copytree(given, root)
-            else:
-                import_demonstrations(given, local_repo_id(given), root)
+            copy_demonstrations(given, root, round_help(cfg, layout, 0).stores_flag)
         else:
             missing = cfg.warm_start.num_demos - recorded_episodes(root)
             if missing > 0:

@@ -30,6 +30,11 @@ class TimelineLayout:
     bar_height: float = 0.8
     # Empty rows between the episodes of consecutive rounds.
     round_gap: int = 1
+    # Room left of frame 0 for the round names, as a share of the longest episode.
+    label_margin: float = 0.25
+    # Width over height of the rerun picture. Its 2D view gives a frame and a row the same length on
+    # screen, so rows are stretched to this shape; otherwise a run of many episodes is cut off.
+    aspect: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -75,3 +80,19 @@ def episode_rows(episodes: EpisodeTable, layout: TimelineLayout) -> dict[int, in
         previous_round = episodes.round[i]
         row += 1
     return rows
+
+
+def row_scale(episodes: EpisodeTable, layout: TimelineLayout) -> float:
+    """Height of one row in frame units, so that every row and the round names fill ``layout.aspect``."""
+    frames = float(episodes.length.max()) if len(episodes) else 1.0
+    rows = float(max(episode_rows(episodes, layout).values(), default=0) + 1)
+    return frames * (1.0 + layout.label_margin) / layout.aspect / rows
+
+
+def timeline_extent(
+    episodes: EpisodeTable, layout: TimelineLayout
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The x and y ranges (frame units) that hold every row of the rerun timelines and the round names."""
+    frames = float(episodes.length.max()) if len(episodes) else 1.0
+    width = frames * (1.0 + layout.label_margin)
+    return (-layout.label_margin * frames, frames), (0.0, width / layout.aspect)

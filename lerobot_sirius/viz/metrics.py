@@ -1,10 +1,9 @@
 """Workload metrics per round in rerun (docs/architecture.md, "Workload";
 computed by ``lerobot_sirius.data.workload``).
 
-Each metric is logged under ``metrics/<name>`` as a scalar series on the ``round`` timeline (for
-plotting against rounds) and, when at least two rounds have it, as a static bar chart over the rounds,
-which stays visible whatever timeline the viewer is scrubbing (the rollout uses ``index``); rerun
-rejects a one-bar chart as not 1-D.
+Each metric is logged under ``metrics/<name>`` as a static bar chart over the rounds that have it,
+which stays visible whatever timeline the viewer is scrubbing (the rollout uses ``index``). A metric
+with one round gets no chart: rerun's viewer rejects a one-bar chart as not 1-D.
 """
 
 from __future__ import annotations
@@ -16,7 +15,6 @@ from lerobot_sirius.data.frames import EpisodeTable
 from lerobot_sirius.data.workload import workload_by_round
 
 METRICS_ENTITY = "metrics"
-ROUND_TIMELINE = "round"
 MIN_BAR_ROUNDS = 2
 WORKLOAD_METRICS: tuple[str, ...] = (
     "intervention_ratio",
@@ -50,15 +48,9 @@ def has_bar_chart(values: dict[int, float]) -> bool:
 
 
 def log_workload(rec: rr.RecordingStream, series: dict[str, dict[int, float]]) -> None:
-    """Log each metric of :func:`workload_series` as a round-timeline series and a static bar chart."""
+    """Log each metric of :func:`workload_series` as a static bar chart over its rounds."""
     for name, values in series.items():
-        rounds = np.array(list(values), dtype=np.int64)
-        points = np.array(list(values.values()), dtype=np.float64)
-        rec.send_columns(
-            metric_entity(name),
-            indexes=[rr.TimeColumn(ROUND_TIMELINE, sequence=rounds)],
-            columns=rr.Scalars.columns(scalars=points),
-        )
-        rec.log(metric_entity(name), rr.SeriesLines(names=name), rr.SeriesPoints(), static=True)
         if has_bar_chart(values):
+            rounds = np.array(list(values), dtype=np.int64)
+            points = np.array(list(values.values()), dtype=np.float64)
             rec.log(metric_entity(name), rr.BarChart(points, abscissa=rounds), static=True)

@@ -20,9 +20,9 @@ from lerobot_sirius.data.frames import EpisodeTable, FrameLabels
 from lerobot_sirius.data.round_dataset import read_labels
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.references import DatasetRef
-from lerobot_sirius.viz.blueprint import viz_blueprint
+from lerobot_sirius.viz.blueprint import BlueprintShares, viz_blueprint
 from lerobot_sirius.viz.figure import FigureConfig, save_timeline_figure
-from lerobot_sirius.viz.layout import TimelineLayout
+from lerobot_sirius.viz.layout import TimelineLayout, timeline_extent
 from lerobot_sirius.viz.metrics import log_workload, workload_series
 from lerobot_sirius.viz.rollout import log_rollout, series_features
 from lerobot_sirius.viz.timelines import log_timelines
@@ -56,6 +56,8 @@ class VizConfig:
     rollout: bool = True
     layout: TimelineLayout = field(default_factory=TimelineLayout)
     figure: FigureConfig = field(default_factory=FigureConfig)
+    # Row heights of the default layout (--blueprint.rollout=6 gives the rollout more room).
+    blueprint: BlueprintShares = field(default_factory=BlueprintShares)
 
 
 def select_frames(labels: FrameLabels, cfg: VizConfig, root: Path) -> FrameLabels:
@@ -105,7 +107,13 @@ def visualize(cfg: VizConfig) -> dict:
     rec = rr.RecordingStream(APPLICATION_ID)
     cameras = meta.camera_keys if meta else []
     series = series_features(meta) if meta else []
-    url = open_sink(rec, cfg, viz_blueprint(metrics, cameras, series, cfg.rollout))
+    url = open_sink(
+        rec,
+        cfg,
+        viz_blueprint(
+            metrics, cameras, series, cfg.rollout, timeline_extent(episodes, cfg.layout), cfg.blueprint
+        ),
+    )
     log_timelines(rec, labels, cfg.layout)
     log_workload(rec, metrics)
     frames = log_rollout(rec, meta, episodes.episode_index.tolist()) if meta else 0
