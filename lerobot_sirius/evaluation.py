@@ -1,7 +1,9 @@
 """Autonomous success of a policy (or of the scripted expert) in simulation, with a 95 % interval.
 
-Episodes run in worker processes (each builds its environment and actor once; with one worker, in
-this process), or with ``--eval.backend=ray`` in Ray actors spread over a cluster. Episode ``i`` uses
+Episodes run in actors of an executor (``lerobot_sirius.executor``: worker processes here, or with
+``--eval.backend=ray`` Ray actors spread over a cluster; with one local worker, in this process), each
+building its environment and actor once. An actor lost mid-episode (killed, out of memory, its node
+gone) is replaced and its episode run again on the same seed. Episode ``i`` uses
 seed ``seed + i`` for the environment reset, the policy's sampling and the expert's style, so the
 result does not depend on the number of workers nor on where they run. LeRobot's own
 ``lerobot-eval`` batches environments in one process and reports no interval, hence this module; the
@@ -13,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections import Counter
 from collections.abc import Callable, Iterator
 from dataclasses import asdict, dataclass, field
 from enum import StrEnum
@@ -22,15 +25,16 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
-from lerobot_sirius.console import console_mode, inherit_console
 from lerobot_sirius.envs.configuration_robosuite import RobosuiteEnvConfig, SimEnvConfig
 from lerobot_sirius.errors import SiriusDataError, check_choice
+from lerobot_sirius.executor import Executor, Exit, Resources
+from lerobot_sirius.executor.local import LocalExecutor
+from lerobot_sirius.executor.ray_engine import RayExecutor
 from lerobot_sirius.experts.style import ExpertStyleConfig
 from lerobot_sirius.policy_loading import check_policy_path
-from lerobot_sirius.ray_session import RayConfig, ray_session, wait_any
+from lerobot_sirius.ray_session import RayConfig, ray_session
 from lerobot_sirius.references import PolicyRef
-from lerobot_sirius.stopping import pool_worker_signals
-from lerobot_sirius.workers import worker_context
+from lerobot_sirius.stopping import Interrupted
 
 EXPERT = "expert"
 # ``--policy.type=robomimic --policy.path=MODEL.pth``: a robomimic checkpoint (``robomimic_peer``).
@@ -61,9 +65,13 @@ class EvalSettings:
     n_workers: int = 1
     seed: int = 0
     backend: str = Backend.LOCAL.value
+    # Times one episode is run again when the worker running it is lost (killed, its node gone).
+    lost_worker_retries: int = 1
 
     def __post_init__(self) -> None:
         check_choice(self.backend, list(Backend), "--eval.backend")
+        if self.lost_worker_retries < 0:
+            raise SiriusDataError(f"--eval.lost_worker_retries={self.lost_worker_retries} must be >= 0")
 
 
 @dataclass
@@ -166,15 +174,6 @@ def _init_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs) -> None:
     _WORKER["actor"] = make_actor(env_cfg.task, policy)
 
 
-def _init_pool_worker(env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs, console: str) -> None:
-    """A pool worker: the parent's ``console`` and a pool worker's signal handling (the parent stops
-    the pool); then build env and actor (robosuite's import-time notes come after the console is set
-    up, so they are dropped)."""
-    inherit_console(console)
-    pool_worker_signals()
-    _init_worker(env_cfg, policy)
-
-
 @contextlib.contextmanager
 def local_worker(
     env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs
@@ -203,7 +202,7 @@ def run_episode(seed: int) -> EpisodeResult:
 
 
 class EpisodeWorker:
-    """A Ray actor holding one evaluation worker (its own process, environment and actor)."""
+    """An executor actor holding one evaluation worker (its own process, environment and actor)."""
 
     def __init__(self, env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs):
         _init_worker(env_cfg, policy)
@@ -212,27 +211,49 @@ class EpisodeWorker:
         return run_episode(seed)
 
 
-def ray_episodes(cfg: EvalCommandConfig, seeds: list[int], workers: int, bar: tqdm) -> list[EpisodeResult]:
-    """The episodes of ``seeds`` on ``workers`` Ray actors of one CPU each (no more than the cluster
-    has CPUs, so every actor starts), each handed the next seed as soon as it is free."""
-    with ray_session(cfg.ray, "--eval.backend=ray") as ray:
-        workers = max(1, min(workers, int(ray.cluster_resources().get("CPU", 1))))
-        actor = ray.remote(num_cpus=1)(EpisodeWorker)
-        idle = [actor.remote(cfg.env, cfg.policy) for _ in range(workers)]
-        queue, running, results = list(seeds), {}, []
-        try:
-            while queue or running:
-                while idle and queue:
-                    worker = idle.pop()
-                    running[worker.run.remote(queue.pop(0))] = worker
-                for ref in wait_any(ray, list(running)):
-                    idle.append(running.pop(ref))
-                    results.append(ray.get(ref))
+def actor_resources(policy: EvalPolicyArgs) -> Resources:
+    """One CPU per evaluation actor, and a GPU when its policy runs on CUDA."""
+    return Resources(cpus=1, gpus=1 if str(policy.device).startswith("cuda") else 0)
+
+
+def executor_episodes(
+    executor: Executor, cfg: EvalCommandConfig, seeds: list[int], workers: int, bar: tqdm
+) -> tuple[list[EpisodeResult], int]:
+    """The episodes of ``seeds`` on ``workers`` actors of ``executor``, each handed the next seed as soon
+    as it is free, and how many were run again because their worker was lost. An actor lost mid-episode is
+    replaced and its seed run again, up to ``--eval.lost_worker_retries`` times per seed; a failed episode
+    or a stopped actor stops them all."""
+
+    def start() -> Any:
+        return executor.actor(
+            EpisodeWorker, (cfg.env, cfg.policy), actor_resources(cfg.policy), "eval worker"
+        )
+
+    queue, idle, running = list(seeds), [start() for _ in range(workers)], {}
+    results, lost = [], Counter()
+    try:
+        while queue or running:
+            while idle and queue:
+                actor, seed = idle.pop(), queue.pop(0)
+                running[executor.call(actor, "run", seed)] = (actor, seed)
+            for handle, outcome in executor.wait(list(running)):
+                actor, seed = running.pop(handle)
+                if outcome.exit is Exit.FINISHED:
+                    results.append(outcome.value)
+                    idle.append(actor)
                     bar.update(1)
-        finally:
-            for worker in [*idle, *running.values()]:
-                ray.kill(worker)
-    return results
+                elif outcome.exit is Exit.LOST and lost[seed] < cfg.eval.lost_worker_retries:
+                    lost[seed] += 1
+                    executor.stop([actor])
+                    queue.insert(0, seed)
+                    idle.append(start())
+                elif outcome.exit is Exit.STOPPED:
+                    raise Interrupted(outcome.signal or "SIGTERM", f"evaluation episode {seed}")
+                else:
+                    raise outcome.exception or SiriusDataError(f"evaluation episode {seed}: {outcome.error}")
+    finally:
+        executor.stop(idle + [actor for actor, _ in running.values()])
+    return results, sum(lost.values())
 
 
 def wilson_interval(successes: int, n: int) -> tuple[float, float]:
@@ -247,7 +268,7 @@ def wilson_interval(successes: int, n: int) -> tuple[float, float]:
     return low, high
 
 
-def summarise(results: list[EpisodeResult], cfg: EvalCommandConfig, wall_s: float) -> dict:
+def summarise(results: list[EpisodeResult], cfg: EvalCommandConfig, wall_s: float, reruns: int = 0) -> dict:
     results = sorted(results, key=lambda r: r.seed)
     successes = sum(r.success for r in results)
     low, high = wilson_interval(successes, len(results))
@@ -264,6 +285,7 @@ def summarise(results: list[EpisodeResult], cfg: EvalCommandConfig, wall_s: floa
         "mean_episode_length": float(np.mean([r.length for r in results])) if results else 0.0,
         "wall_s": wall_s,
         "episodes_per_minute": 60.0 * len(results) / wall_s if wall_s > 0 else 0.0,
+        "reruns_after_lost_worker": reruns,
         "episodes": [asdict(r) for r in results],
     }
 
@@ -278,22 +300,16 @@ def run_eval(cfg: EvalCommandConfig, progress: bool = True) -> dict:
     start = time.perf_counter()
     bar = {"total": len(seeds), "desc": "eval episodes", "disable": not progress}
     if cfg.eval.backend == Backend.RAY:
-        with tqdm(**bar) as shown:
-            results = ray_episodes(cfg, seeds, workers, shown)
+        with ray_session(cfg.ray, "--eval.backend=ray") as ray, tqdm(**bar) as shown:
+            workers = max(1, min(workers, int(ray.cluster_resources().get("CPU", 1))))  # every actor starts
+            results, reruns = executor_episodes(RayExecutor(ray, cfg.ray), cfg, seeds, workers, shown)
     elif workers == 1:  # in this process: no worker start-up cost
         with local_worker(cfg.env, cfg.policy) as episode:
-            results = list(tqdm(map(episode, seeds), **bar))
+            results, reruns = list(tqdm(map(episode, seeds), **bar)), 0
     else:
-        pool = worker_context().Pool(workers, _init_pool_worker, (cfg.env, cfg.policy, console_mode()))
-        try:
-            results = list(tqdm(pool.imap_unordered(run_episode, seeds), **bar))
-        except BaseException:
-            pool.terminate()  # an interruption or a failed episode stops every worker at once
-            raise
-        finally:
-            pool.close()
-            pool.join()
-    return summarise(results, cfg, time.perf_counter() - start)
+        with tqdm(**bar) as shown:
+            results, reruns = executor_episodes(LocalExecutor(), cfg, seeds, workers, shown)
+    return summarise(results, cfg, time.perf_counter() - start, reruns)
 
 
 def evaluate(

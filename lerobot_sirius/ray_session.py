@@ -3,8 +3,7 @@
 Ray is an extra (``pip install 'lerobot-sirius[ray]'``): without it, asking for it is one line of error.
 A session joins the cluster at ``--ray.address`` (``auto``, or ``ray://host:10001`` through Ray's
 client), or starts a Ray instance on this machine and shuts it down at the end, so nothing is left
-running. Waiting on Ray wakes every ``WAIT_S`` seconds, so Ctrl-C and SIGTERM stop the command at once
-(``lerobot_sirius.stopping``).
+running. Work runs there through ``executor.ray_engine.RayExecutor``.
 """
 
 from __future__ import annotations
@@ -31,14 +30,26 @@ class RayConfig:
     address: str | None = None
     # CPUs of the instance started on this machine (None: every core); a joined cluster has its own.
     num_cpus: int | None = None
+    # Times a task whose worker or node was lost is run again (Ray's own default, 3, is silent).
+    max_retries: int = 1
+    # Also run a task again when it raised (a Python error is rarely cured by a second try).
+    retry_exceptions: bool = False
 
     def __post_init__(self) -> None:
+        if self.max_retries < 0:
+            raise SiriusDataError(f"--ray.max_retries={self.max_retries} must be >= 0")
         if self.address is not None and self.num_cpus is not None:
             raise SiriusDataError(
                 "--ray.num_cpus sizes a Ray instance started here: leave it out with --ray.address"
             )
         if self.num_cpus is not None and self.num_cpus < 1:
             raise SiriusDataError(f"--ray.num_cpus={self.num_cpus} must be at least 1")
+
+
+def retry_text(cfg: RayConfig) -> str:
+    """The retry rule in words, for a command's banner."""
+    failed = ", also after an error" if cfg.retry_exceptions else ", not after an error"
+    return f"a task lost with its worker or node is run again up to {cfg.max_retries} time(s){failed}"
 
 
 def import_ray(flag: str) -> ModuleType:
@@ -73,11 +84,3 @@ def ray_session(cfg: RayConfig, flag: str) -> Iterator[ModuleType]:
         yield ray
     finally:
         ray.shutdown()
-
-
-def wait_any(ray: ModuleType, refs: list) -> list:
-    """The refs of ``refs`` that have finished, waiting until at least one has."""
-    while True:
-        done, _ = ray.wait(refs, num_returns=1, timeout=WAIT_S)
-        if done:
-            return done

@@ -9,11 +9,9 @@ finished by an interruption: a stage writes its marker only after its outputs ar
 same command run again resumes where the signal struck. The command prints one line saying what was
 interrupted and exits 130 (SIGINT) or 143 (SIGTERM).
 
-Worker processes (the parallel protocol, evaluation pools) leave SIGINT to the parent, which stops
-them itself, so a Ctrl-C in a terminal prints one line rather than a traceback per process. An
-evaluation pool's worker dies at once on SIGTERM (:func:`pool_worker_signals`): ``multiprocessing.Pool``
-takes an exception raised inside a task for that task's failure, so a worker that raised would run
-on, and the pool's ``terminate()`` would wait for it forever.
+Worker processes (``lerobot_sirius.executor``) leave SIGINT to the parent, which stops them itself,
+so a Ctrl-C in a terminal prints one line rather than a traceback per process, and raise on SIGTERM
+(:func:`worker_signals`), which is how the parent stops them.
 
 Some work must not be cut short: importing robosuite imports the glfw package, which runs a child
 Python to check its library's version, and an interruption raised inside that import leaves the
@@ -105,13 +103,6 @@ def worker_signals() -> None:
     """In a worker process: ignore SIGINT (the parent stops the workers) and raise on SIGTERM."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _raise)
-
-
-def pool_worker_signals() -> None:
-    """In a ``multiprocessing.Pool`` worker: ignore SIGINT (the parent stops the pool) and die on
-    SIGTERM, the signal ``Pool.terminate()`` sends (an episode in progress has nothing to keep)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def resume_hint(command: str, error: Interrupted) -> str:

@@ -2,7 +2,7 @@
 
 Starts ``--repeats`` pools of ``--workers`` processes one after the other, each worker importing what
 an evaluation worker imports (``lerobot_sirius.evaluation``) and returning, once with multiprocessing's
-``spawn`` context and once with ``lerobot_sirius.workers.worker_context()``, and prints the wall time
+``spawn`` context and once with ``lerobot_sirius.executor.local.worker_context()``, and prints the wall time
 of each pool (start to last worker done). The first fork-server pool includes starting the server;
 a command such as ``study`` or ``rounds`` starts many pools, so the later ones are its usual cost.
 
@@ -20,8 +20,8 @@ from pathlib import Path
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
+from lerobot_sirius.executor.local import worker_context
 from lerobot_sirius.formatting import format_table
-from lerobot_sirius.workers import worker_context
 
 
 def imported(_: int) -> int:

@@ -176,6 +176,8 @@ def test_a_signal_mid_episode_stops_a_two_worker_eval_and_leaves_no_process(tmp_
         last = stderr.read_text().strip().splitlines()[-1]
         assert code == {signal.SIGTERM: 143, signal.SIGINT: 130}[sig], stderr.read_text()[-1500:]
         assert last == f"lerobot-sirius eval: stopped by {sig.name}; run the same command again to resume"
+        text = stderr.read_text()  # no worker's traceback, no leaked semaphore or shared memory
+        assert "Traceback" not in text and "leaked" not in text, text[-2000:]
         assert group_gone(proc.pid)
     finally:
         if not group_gone(proc.pid):

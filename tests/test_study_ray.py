@@ -16,8 +16,9 @@ from ray_daemons import ONE_AT_A_TIME, left_running, ray_daemons
 
 from lerobot_sirius.cli import main
 from lerobot_sirius.commands.study import parse_args
+from lerobot_sirius.executor import Resources
+from lerobot_sirius.study.launcher import on_node, stage_resources
 from lerobot_sirius.study.plan import build_plan
-from lerobot_sirius.study.ray_launcher import on_node, stage_resources
 
 pytestmark = ONE_AT_A_TIME
 
@@ -117,14 +118,14 @@ def test_with_train_gpus_a_stage_asks_ray_for_a_gpu_and_trains_on_cuda_there(tmp
                       "--base.policy.device=cuda"])  # fmt: skip
     assert cfg.base.policy.device == "cpu"  # LeRobot's parse on a machine without CUDA
     stage = build_plan(cfg)[0]
-    assert stage_resources(cfg, stage) == {"num_cpus": 1, "num_gpus": 1}
+    assert stage_resources(cfg, stage) == Resources(cpus=1, gpus=1)
     on_gpu = on_node(cfg, gpu_ids=["0"])  # what ray.get_gpu_ids() returns in a task given a GPU
     assert (on_gpu.base.policy.device, on_gpu.iql_policy.device) == ("cuda", "cuda")
     assert on_node(cfg, gpu_ids=[]) is cfg and cfg.base.policy.device == "cpu"
     default = parse_args([f"--config_path={TINY}", f"--output_dir={tmp_path}", *RAY])
-    assert stage_resources(default, stage)["num_gpus"] == 0
+    assert stage_resources(default, stage).gpus == 0
     recorders = parse_args([f"--config_path={TINY}", "--base.deployment.workers=3"])
-    assert stage_resources(recorders, stage)["num_cpus"] == 3  # a stage's recording workers run in its task
+    assert stage_resources(recorders, stage).cpus == 3  # a stage's recording workers run in its task
     capsys.readouterr()  # the parses above logged LeRobot's switch to cpu
     bad = ["study", f"--config_path={TINY}", f"--output_dir={tmp_path}", "--ray.train_gpus=-1", "--dry_run"]
     code = main(bad)

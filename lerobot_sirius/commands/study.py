@@ -13,8 +13,10 @@ from pathlib import Path
 import draccus
 
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.executor.local import LocalExecutor
+from lerobot_sirius.executor.ray_engine import RayExecutor
 from lerobot_sirius.plugins import register_lerobot_robots
-from lerobot_sirius.ray_session import ray_session
+from lerobot_sirius.ray_session import ray_session, retry_text
 from lerobot_sirius.rounds.layout import RunLayout
 from lerobot_sirius.run_lock import locked_by, run_lock
 from lerobot_sirius.study.archive import (
@@ -27,12 +29,11 @@ from lerobot_sirius.study.archive import (
 )
 from lerobot_sirius.study.config import Launcher, StudyConfig
 from lerobot_sirius.study.jobs import check_stage, stage_minutes
-from lerobot_sirius.study.local_launcher import LocalLauncher
+from lerobot_sirius.study.launcher import StageLauncher
 from lerobot_sirius.study.ordering import run_plan
 from lerobot_sirius.study.partial import partial_store, restore_partial, save_partial, to_resume
 from lerobot_sirius.study.plan import Stage, build_plan
 from lerobot_sirius.study.provenance import commit, config_identity
-from lerobot_sirius.study.ray_launcher import RayLauncher
 from lerobot_sirius.study.report import sensitivity, write_report
 
 CONFIG_PATH_FLAG = "--config_path="
@@ -58,7 +59,7 @@ def parse_args(argv: list[str]) -> StudyConfig:
 def at_once(cfg: StudyConfig) -> str:
     if cfg.launcher == Launcher.LOCAL:
         return f"{cfg.jobs} at a time"
-    return f"as Ray tasks on {cfg.ray.address or 'a Ray instance started here'}"
+    return f"as Ray tasks on {cfg.ray.address or 'a Ray instance started here'} ({retry_text(cfg.ray)})"
 
 
 def banner(
@@ -93,9 +94,9 @@ def banner(
 def run_stages(cfg: StudyConfig, todo: list[Stage]) -> str | None:
     """``todo`` in dependency order on the chosen launcher; what failed, or None."""
     if cfg.launcher == Launcher.LOCAL:
-        return run_plan(cfg, todo, LocalLauncher(cfg))
+        return run_plan(cfg, todo, StageLauncher(cfg, LocalExecutor(), cfg.jobs))
     with ray_session(cfg.ray, "--launcher=ray") as ray:
-        return run_plan(cfg, todo, RayLauncher(cfg, ray))
+        return run_plan(cfg, todo, StageLauncher(cfg, RayExecutor(ray, cfg.ray), None))
 
 
 def archive_results(cfg: StudyConfig, digest: str, unfinished: bool) -> None:

@@ -16,17 +16,17 @@ same deployment data.
 from __future__ import annotations
 
 import shutil
-import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-from lerobot_sirius.console import console_mode, inherit_console
 from lerobot_sirius.data.frames import concat_labels
 from lerobot_sirius.data.memory_store import merge_rounds
 from lerobot_sirius.data.round_dataset import read_episodes, read_labels
 from lerobot_sirius.data.workload import workload
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.executor import Exit
+from lerobot_sirius.executor.local import LocalExecutor
 from lerobot_sirius.references import DatasetRef
 from lerobot_sirius.rounds import stages
 from lerobot_sirius.rounds.config import Protocol, RoundsConfig
@@ -41,65 +41,36 @@ from lerobot_sirius.rounds.report import (
 )
 from lerobot_sirius.rounds.risk_stage import risk_stage
 from lerobot_sirius.rounds.sessions import check_sessions
-from lerobot_sirius.stopping import EXIT_CODES, Interrupted, worker_signals
+from lerobot_sirius.stopping import Interrupted
 from lerobot_sirius.viz.figure import save_timeline_figure
 from lerobot_sirius.viz.session import VizConfig, visualize
-from lerobot_sirius.workers import worker_context
-
-# Seconds a worker may take to stop after SIGTERM before it is killed.
-WORKER_STOP_S = 8.0
-
-
-def _stage_worker(fn: Callable, args: tuple, console: str) -> None:
-    """A stage in a worker process: the parent's ``console``, SIGINT left to the parent; an
-    interruption exits with its code, quietly."""
-    inherit_console(console)
-    worker_signals()
-    try:
-        fn(*args)
-    except Interrupted as stop:
-        sys.exit(stop.exit_code)
 
 
 def run_in_parallel(jobs: list[tuple[Callable, tuple]]) -> None:
-    """Run each ``(function, args)`` in its own worker process; fail if any of them fails.
+    """Run each ``(function, args)`` in a worker process of its own; fail if any of them fails.
 
-    If this process is interrupted, the workers get SIGTERM (they stop at their next safe point,
-    the recorder after its current step) and are killed if they have not ended within
-    ``WORKER_STOP_S``.
+    If this process is interrupted, the workers are stopped (``LocalExecutor.stop``: they stop at their
+    next safe point, the recorder after its current step, or are killed after the grace time).
     """
-    context, console = worker_context(), console_mode()
-    procs = [
-        context.Process(target=_stage_worker, args=(*job, console), name=job[0].__name__) for job in jobs
-    ]
-    for p in procs:
-        p.start()
+    executor = LocalExecutor()
+    running = [executor.submit(fn, args, name=fn.__name__) for fn, args in jobs]
+    outcomes = []
     try:
-        for p in procs:
-            p.join()
+        while running:
+            for handle, outcome in executor.wait(running):
+                running.remove(handle)
+                outcomes.append((handle.name, outcome))
     except Interrupted:
-        stop_workers(procs)
+        executor.stop(running)
         raise
-    names = {code: name for name, code in EXIT_CODES.items()}
-    stopped = [p for p in procs if p.exitcode in names]
+    stopped = [(name, o) for name, o in outcomes if o.exit is Exit.STOPPED]
     if stopped:
-        raise Interrupted(names[stopped[0].exitcode], stopped[0].name)
-    failed = [p.name for p in procs if p.exitcode != 0]
+        raise Interrupted(stopped[0][1].signal or "SIGTERM", stopped[0][0])
+    failed = [f"{name} ({o.error})" for name, o in outcomes if o.exit is not Exit.FINISHED]
     if failed:
-        raise SiriusDataError(f"rounds: worker(s) {failed} failed; rerun the same command to resume")
-
-
-def stop_workers(procs: list) -> None:
-    """SIGTERM every live worker, then SIGKILL those still alive after ``WORKER_STOP_S``."""
-    for p in procs:
-        if p.is_alive():
-            p.terminate()
-    deadline = time.monotonic() + WORKER_STOP_S
-    for p in procs:
-        p.join(max(0.0, deadline - time.monotonic()))
-        if p.is_alive():
-            p.kill()
-            p.join()
+        raise SiriusDataError(
+            f"rounds: worker(s) {', '.join(failed)} failed; rerun the same command to resume"
+        )
 
 
 def run_rounds(cfg: RoundsConfig) -> list[RoundResult]:

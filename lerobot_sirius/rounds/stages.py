@@ -1,7 +1,7 @@
 """The stages of a rounds run, each resumable and marked finished only when its outputs are complete.
 
 Stages are top-level functions of picklable arguments so that the parallel protocol can run them in
-worker processes (``workers.worker_context``).
+worker processes (``executor.local.LocalExecutor``).
 """
 
 from __future__ import annotations

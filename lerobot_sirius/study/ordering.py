@@ -2,8 +2,8 @@
 
 A stage starts once every stage it needs has its marker; a failed stage does not stop the others: the
 stages that need it are skipped, the rest run, and the failures are named at the end, after the
-report of what did finish. A :class:`Launcher` starts the stages (local processes in
-``study/local_launcher.py``, Ray tasks in ``study/ray_launcher.py``); this loop is the one both share.
+report of what did finish. A :class:`Launcher` starts the stages (``study/launcher.py``, on local
+worker processes or on Ray tasks); this loop is the same whatever runs them.
 """
 
 from __future__ import annotations

@@ -1,0 +1,107 @@
+"""A study's stages on an executor: worker processes of this machine, or Ray tasks on a cluster.
+
+Each stage runs in a process of its own and writes its own log; its marker
+(``<output_dir>/stages/<name>.json``, with the commit of the code that ran it) is written by that
+process once the job has returned, so a rerun skips exactly the finished stages and an unfinished one
+resumes from its own outputs. The order is ``study/ordering.py``'s. Locally ``--jobs`` stages run at
+once; on Ray each asks for the CPUs and GPUs its config needs and Ray places it (``--jobs`` does not
+cap them); the stages meet through the output folder, which every node must see at the same path
+(docs/study.md, "On a cluster").
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import sys
+import time
+import traceback
+
+from lerobot_sirius.console import setup_console
+from lerobot_sirius.executor import Executor, Exit, Handle, Resources
+from lerobot_sirius.executor.ray_engine import assigned_gpus
+from lerobot_sirius.rounds.config import Method
+from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.stopping import Interrupted
+from lerobot_sirius.study.config import StudyConfig
+from lerobot_sirius.study.jobs import run_stage
+from lerobot_sirius.study.plan import Stage, StudyLayout
+from lerobot_sirius.study.provenance import commit, machine
+
+
+def run_logged(cfg: StudyConfig, stage: Stage) -> int:
+    """Run one stage in this (worker) process, its output in its log and its marker written on success;
+    returns the exit code (0, 1 on an error, the signal's code when stopped)."""
+    log = StudyLayout(cfg.output_dir).log(stage.name)
+    log.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    setup_console(False)
+    print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} {stage.describe()}", flush=True)
+    start = time.perf_counter()
+    try:
+        info = run_stage(on_node(cfg, assigned_gpus()), stage)
+    except Interrupted as stop:
+        print(f"=== stopped: {stop}", flush=True)
+        return stop.exit_code
+    except BaseException:
+        traceback.print_exc()
+        sys.stderr.flush()
+        return 1
+    info = {**info, "wall_s": time.perf_counter() - start, "commit": commit(), "machine": machine()}
+    RunLayout(cfg.output_dir).finish(stage.name, info, [])
+    print(f"=== finished in {time.perf_counter() - start:.0f} s", flush=True)
+    return 0
+
+
+def stage_resources(cfg: StudyConfig, stage: Stage) -> Resources:
+    """CPUs for the stage's torch threads, its evaluation workers or its recording workers (whichever
+    is most: they run one after the other), and ``--ray.train_gpus`` GPUs, else one when the policy it
+    trains sits on a CUDA device."""
+    base = cfg.base
+    policy = cfg.iql_policy if stage.params.get("method") == Method.IQL else base.policy
+    device = str(policy.device or "cpu")
+    gpus = cfg.ray.train_gpus or (1 if device.startswith("cuda") else 0)
+    cpus = max(base.torch_threads, base.eval.n_workers, base.deployment.workers)
+    return Resources(cpus=cpus, gpus=gpus)
+
+
+def on_node(cfg: StudyConfig, gpu_ids: list) -> StudyConfig:
+    """The study config as a stage runs it on its node: on CUDA when Ray gave the task a GPU (Ray
+    sets ``CUDA_VISIBLE_DEVICES`` to it), since the driver may have resolved the device to CPU."""
+    if not gpu_ids:
+        return cfg
+    cfg = copy.deepcopy(cfg)
+    for policy in (cfg.base.policy, cfg.iql_policy):
+        policy.device = "cuda"
+    return cfg
+
+
+class StageLauncher:
+    """Stages as calls on ``executor``, ``capacity`` at a time (None: as many as its resources hold)."""
+
+    def __init__(self, cfg: StudyConfig, executor: Executor, capacity: int | None):
+        self.cfg = cfg
+        self.executor = executor
+        self.capacity = capacity
+        self.running: dict[Handle, Stage] = {}
+
+    def start(self, stage: Stage) -> None:
+        resources = stage_resources(self.cfg, stage)
+        self.running[self.executor.submit(run_logged, (self.cfg, stage), resources, stage.name)] = stage
+
+    def wait(self) -> list[tuple[Stage, int]]:
+        """The stages that ended, with their exit codes; a lost stage's reason goes into its log."""
+        ended = []
+        for handle, outcome in self.executor.wait(list(self.running)):
+            stage = self.running.pop(handle)
+            if outcome.exit in (Exit.LOST, Exit.FAILED):
+                with StudyLayout(self.cfg.output_dir).log(stage.name).open("a") as log:
+                    log.write(f"=== {outcome.exit}: {outcome.error}\n")
+            ended.append((stage, outcome.exit_code()))
+        return ended
+
+    def stop(self) -> None:
+        self.executor.stop(list(self.running))
+        self.running.clear()
