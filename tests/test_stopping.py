@@ -23,8 +23,9 @@ from process_groups import group_gone
 
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.round_dataset import read_episodes
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.rounds.layout import RunLayout
-from lerobot_sirius.run_lock import LOCK_NAME, run_lock
+from lerobot_sirius.run_lock import LOCK_NAME, Lease, locked_by, read_lease, run_lock, write_lease
 from lerobot_sirius.stopping import Interrupted, signals_deferred, stop_on_signals
 from lerobot_sirius.testing.datasets import write_dataset
 
@@ -270,7 +271,28 @@ def test_a_second_run_on_the_same_folder_is_refused_and_a_stale_lock_taken_over(
     dead.wait()
     (out / LOCK_NAME).write_text(str(dead.pid))
     with run_lock(out) as lock:
-        assert lock.read_text() == str(os.getpid())
+        assert read_lease(lock).pid == os.getpid()
+    assert not (out / LOCK_NAME).exists()
+
+
+def test_another_hosts_lock_holds_until_its_lease_runs_out_and_the_owner_renews_it(tmp_path):
+    """A driver on another host cannot be asked whether it runs: its heartbeat says so."""
+    out = tmp_path / "run"
+    out.mkdir()
+    write_lease(out / LOCK_NAME, Lease("node-7", 4242, time.time() - 5, lease_s=60))
+    with (
+        pytest.raises(SiriusDataError, match=r"another run \(pid 4242 on node-7\) is using it"),
+        run_lock(out),
+    ):
+        pass
+    assert locked_by(out) == "pid 4242 on node-7"
+    write_lease(out / LOCK_NAME, Lease("node-7", 4242, time.time() - 61, lease_s=60))
+    assert locked_by(out) is None
+    with run_lock(out, lease_s=0.4) as lock:
+        first = read_lease(lock).heartbeat
+        time.sleep(0.5)
+        renewed = read_lease(lock)
+        assert renewed.pid == os.getpid() and renewed.heartbeat > first
     assert not (out / LOCK_NAME).exists()
 
 

@@ -146,7 +146,7 @@ def main(argv: list[str]) -> int:
                 archive_results(cfg, digest, unfinished=True)
         else:
             archive_results(cfg, digest, unfinished=False)
-            print(f"unfinished stages not kept: a run (pid {owner}) is using {cfg.output_dir}")
+            print(f"unfinished stages not kept: a run ({owner}) is using {cfg.output_dir}")
     report = write_report(cfg, " ".join(["lerobot-sirius study", *argv]))
     print(f"\nreport: {report}")
     if failures:

@@ -1,8 +1,9 @@
 """A study's stages on an executor: worker processes of this machine, or Ray tasks on a cluster.
 
-Each stage runs in a process of its own and writes its own log; its marker
-(``<output_dir>/stages/<name>.json``, with the commit of the code that ran it) is written by that
-process once the job has returned, so a rerun skips exactly the finished stages and an unfinished one
+Each stage runs in a process of its own and writes its own log. What it reports (its figures, wall
+time, commit and machine) comes back through the executor, and the driver writes it as the stage's
+marker (``<output_dir>/stages/<name>.json``) on its own disk, so no node waits for another's file to
+appear on a shared file system; a rerun skips exactly the finished stages and an unfinished one
 resumes from its own outputs. The order is ``study/ordering.py``'s. Locally ``--jobs`` stages run at
 once; on Ray each asks for the CPUs and GPUs its config needs and Ray places it (``--jobs`` does not
 cap them); the stages meet through the output folder, which every node must see at the same path
@@ -16,9 +17,10 @@ import os
 import sys
 import time
 import traceback
+from dataclasses import dataclass
 
 from lerobot_sirius.console import setup_console
-from lerobot_sirius.executor import Executor, Exit, Handle, Resources
+from lerobot_sirius.executor import FAILED_EXIT_CODE, Executor, Exit, Handle, Resources
 from lerobot_sirius.executor.ray_engine import assigned_gpus
 from lerobot_sirius.rounds.config import Method
 from lerobot_sirius.rounds.layout import RunLayout
@@ -29,9 +31,17 @@ from lerobot_sirius.study.plan import Stage, StudyLayout
 from lerobot_sirius.study.provenance import commit, machine
 
 
-def run_logged(cfg: StudyConfig, stage: Stage) -> int:
-    """Run one stage in this (worker) process, its output in its log and its marker written on success;
-    returns the exit code (0, 1 on an error, the signal's code when stopped)."""
+@dataclass
+class StageReport:
+    """How a stage ended (0, 1 on an error, the signal's code when stopped) and, when it finished, what
+    its marker holds."""
+
+    code: int
+    info: dict | None = None
+
+
+def run_logged(cfg: StudyConfig, stage: Stage) -> StageReport:
+    """Run one stage in this (worker) process with its output in its log."""
     log = StudyLayout(cfg.output_dir).log(stage.name)
     log.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
@@ -44,15 +54,15 @@ def run_logged(cfg: StudyConfig, stage: Stage) -> int:
         info = run_stage(on_node(cfg, assigned_gpus()), stage)
     except Interrupted as stop:
         print(f"=== stopped: {stop}", flush=True)
-        return stop.exit_code
+        return StageReport(stop.exit_code)
     except BaseException:
         traceback.print_exc()
         sys.stderr.flush()
-        return 1
-    info = {**info, "wall_s": time.perf_counter() - start, "commit": commit(), "machine": machine()}
-    RunLayout(cfg.output_dir).finish(stage.name, info, [])
+        return StageReport(FAILED_EXIT_CODE)
     print(f"=== finished in {time.perf_counter() - start:.0f} s", flush=True)
-    return 0
+    return StageReport(
+        0, {**info, "wall_s": time.perf_counter() - start, "commit": commit(), "machine": machine()}
+    )
 
 
 def stage_resources(cfg: StudyConfig, stage: Stage) -> Resources:
@@ -92,14 +102,20 @@ class StageLauncher:
         self.running[self.executor.submit(run_logged, (self.cfg, stage), resources, stage.name)] = stage
 
     def wait(self) -> list[tuple[Stage, int]]:
-        """The stages that ended, with their exit codes; a lost stage's reason goes into its log."""
+        """The stages that ended, with their exit codes, a finished one's marker written here; a lost
+        stage's reason goes into its log."""
         ended = []
         for handle, outcome in self.executor.wait(list(self.running)):
             stage = self.running.pop(handle)
-            if outcome.exit in (Exit.LOST, Exit.FAILED):
+            if outcome.exit is not Exit.FINISHED:
                 with StudyLayout(self.cfg.output_dir).log(stage.name).open("a") as log:
-                    log.write(f"=== {outcome.exit}: {outcome.error}\n")
-            ended.append((stage, outcome.exit_code()))
+                    log.write(f"=== {outcome.exit}: {outcome.error or outcome.signal}\n")
+                ended.append((stage, outcome.exit_code()))
+                continue
+            report: StageReport = outcome.value
+            if report.info is not None:
+                RunLayout(self.cfg.output_dir).finish(stage.name, report.info, [])
+            ended.append((stage, report.code))
         return ended
 
     def stop(self) -> None:
