@@ -66,13 +66,16 @@ def attempt(robot: int, success: bool, frames: int, attended: int, reason: str =
 
 def test_rohe_is_successes_per_frame_of_human_time_scaled_by_operators_per_robot():
     """Worked by hand: 2 successes over 30 + 19 + 50 = 99 attended frames, 1 operator for 2 robots:
-    1/2 x 2 / (1 + 99) = 0.01; a discarded (re-recorded) attempt counts for nothing."""
+    1/2 x 2 / (1 + 99) = 0.01; over the driven frames only, 15 + 9 + 25 = 49: 1/2 x 2 / 50 = 0.02; a
+    discarded (re-recorded) attempt counts for nothing."""
     records = [attempt(0, True, 100, 30), attempt(0, False, 80, 19, "failure"), attempt(1, True, 90, 50),
                attempt(1, True, 40, 40, "rerecord")]  # fmt: skip
     metrics = fleet_metrics(records, robots=2, operators=1)
     assert metrics["attempts"] == 3 and metrics["successes"] == 2 and metrics["attended_frames"] == 99
     assert metrics["rohe"] == pytest.approx(0.01)
     assert [r["rohe"] for r in metrics["per_robot"]] == pytest.approx([1 / 50, 1 / 51])
+    assert metrics["intv_frames"] == 49 and metrics["rohe_teleop"] == pytest.approx(0.02)
+    assert [r["rohe_teleop"] for r in metrics["per_robot"]] == pytest.approx([1 / 25, 1 / 26])
     assert metrics["team_success_rate"] == pytest.approx(2 / 3) and metrics["attention"] == pytest.approx(
         99 / 270
     )

@@ -108,14 +108,24 @@ def rohe(successes: int, human_frames: int, operators: int, robots: int) -> floa
 
 def fleet_metrics(records: list[dict], robots: int, operators: int) -> dict:
     """Per robot and for the fleet: team success, attention, waiting, missed failures and ROHE, from
-    the records of the attempts that ended (saved or dropped; not re-recorded or interrupted ones)."""
+    the records of the attempts that ended (saved or dropped; not re-recorded or interrupted ones).
+
+    ROHE is counted two ways: ``rohe`` over the frames an operator watched or drove (watching a
+    robot that asked is effort too), and ``rohe_teleop`` over the driven (INTV) frames only, as
+    Fleet-DAgger counts human time."""
     tallies = [RobotTally() for _ in range(robots)]
     for record in records:
         if record["reason"] in SAVED_REASONS:
             tallies[record["robot"]].add(record)
     total = RobotTally(**{k: sum(getattr(t, k) for t in tallies) for k in vars(RobotTally())})
     per_robot = [
-        {"robot": i, **vars(t), **t.rates(), "rohe": rohe(t.successes, t.attended_frames, 1, 1)}
+        {
+            "robot": i,
+            **vars(t),
+            **t.rates(),
+            "rohe": rohe(t.successes, t.attended_frames, 1, 1),
+            "rohe_teleop": rohe(t.successes, t.intv_frames, 1, 1),
+        }
         for i, t in enumerate(tallies)
     ]
     return {
@@ -124,6 +134,7 @@ def fleet_metrics(records: list[dict], robots: int, operators: int) -> dict:
         **vars(total),
         **total.rates(),
         "rohe": rohe(total.successes, total.attended_frames, operators, robots),
+        "rohe_teleop": rohe(total.successes, total.intv_frames, operators, robots),
         "per_robot": per_robot,
     }
 

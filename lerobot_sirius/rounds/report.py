@@ -126,9 +126,10 @@ def help_table(rows: list[RoundResult]) -> str:
 
 def fleet_table(rows: list[RoundResult]) -> str:
     """Per fleet round and robot: attempts, team success, attention, frames waited, missed failures,
-    ROHE (per 1000 frames of human time; the fleet's row scaled by operators / robots)."""
+    ROHE per 1000 frames of human time, over watched and driven frames and over driven frames only
+    (the fleet's row scaled by operators / robots)."""
     headers = ["round", "robot", "attempts", "team success", "attention", "waited", "missed",
-               "ROHE x1000"]  # fmt: skip
+               "ROHE x1000", "ROHE teleop x1000"]  # fmt: skip
     body = []
     for r in rows:
         if r.fleet is None:
@@ -136,7 +137,7 @@ def fleet_table(rows: list[RoundResult]) -> str:
         for robot in [*r.fleet["per_robot"], {**r.fleet, "robot": f"fleet ({r.fleet['operators']} op.)"}]:
             body.append([r.round, robot["robot"], robot["attempts"], robot["team_success_rate"],
                          robot["attention"], robot["waited_frames"], robot["missed_failures"],
-                         1000 * robot["rohe"]])  # fmt: skip
+                         1000 * robot["rohe"], 1000 * robot["rohe_teleop"]])  # fmt: skip
     return format_table(headers, body)
 
 
