@@ -10,7 +10,13 @@ import pytest
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.hub import check_policy_folder
-from lerobot_sirius.risk.metrics import auroc, precision_recall, threshold_for_recall
+from lerobot_sirius.risk.frames import load_frames
+from lerobot_sirius.risk.metrics import (
+    auroc,
+    precision_recall,
+    threshold_for_alarm_budget,
+    threshold_for_recall,
+)
 from lerobot_sirius.risk.model import RiskModel
 from lerobot_sirius.risk.targets import risk_targets
 from lerobot_sirius.testing.datasets import Episode, frame_labels, low_dim_features, write_dataset
@@ -83,20 +89,34 @@ def test_risk_train_learns_a_signal_and_saves_a_pushable_folder(learnable, tmp_p
     report = json.loads(out.stdout)
     assert [r["horizon"] for r in report["horizons"]] == [10, 20, 40]
     assert report["inputs"] == ["observation.state"]
-    # A quarter of the 16 deployment episodes (the demo has no frame used).
-    assert report["held_out_episodes"] == 4
+    # A quarter of the 16 deployment episodes each for the test and the threshold (the demo has no
+    # frame used), the other half to train on.
+    assert report["held_out_episodes"] == report["validation_episodes"] == 4
+    assert not set(report["split"]["validation"]) & set(report["split"]["held_out"])
     by_h = {r["horizon"]: r for r in report["horizons"]}
     assert by_h[20]["auroc"] > 0.9
     # Positives at H per episode: the H frames before the start plus the start itself.
     for h, row in by_h.items():
-        assert row["held_out"]["positive"] + row["train"]["positive"] == 16 * (h + 1)
-        assert row["held_out"]["episodes"] == 4 and row["train"]["episodes"] == 12
+        parts = (row["held_out"], row["validation"], row["train"])
+        assert sum(part["positive"] for part in parts) == 16 * (h + 1)
+        assert [part["episodes"] for part in parts] == [4, 4, 8]
     saved = out_dir / "pretrained_model"
     check_policy_folder(saved)
     model = RiskModel.from_pretrained(saved)
     assert model.config.horizon == 20 and model.config.threshold == pytest.approx(by_h[20]["threshold"])
-    # Its threshold was chosen for recall 0.9 on the held-out episodes, where that recall holds by
-    # construction; on deployments it has never seen, the recall is what the threshold is worth.
+    # Its threshold is the one for recall 0.9 on the validation episodes, not on the test episodes.
+    frames = load_frames([learnable], None)
+    used, positive = risk_targets(frames.labels, 20, False)
+    on = {
+        name: used & np.isin(frames.labels.episode_index, report["split"][name]) for name in report["split"]
+    }
+    chosen = {
+        name: threshold_for_recall(model.predict(frames.inputs[m]), positive[m], 0.9)
+        for name, m in on.items()
+    }
+    assert model.config.threshold == pytest.approx(chosen["validation"])
+    assert model.config.threshold != pytest.approx(chosen["held_out"])
+    # On deployments it has never seen, the recall is what the threshold is worth.
     starts = {seed: LEAD + seed % 20 for seed in range(100, 132)}  # the intervention's first frame
     near_start = [deployment(seed).states[start - 20 : start + 1] for seed, start in starts.items()]
     recall = float((model.predict(np.concatenate(near_start)) >= model.config.threshold).mean())
@@ -109,6 +129,21 @@ def test_risk_train_learns_a_signal_and_saves_a_pushable_folder(learnable, tmp_p
         capsys, "risk-train", f"--dataset.roots=[{learnable}]", "--risk.steps=20", "--risk.eval_horizons=[20]"
     )
     assert table.returncode == 0 and "AUROC" in table.stdout and "held-out pos" in table.stdout
+    assert "threshold chosen on 4 validation episodes (recall 0.8), scored on 4 held-out" in table.stdout
+    budget = run_inline(capsys, "risk-train", f"--dataset.roots=[{learnable}]", "--risk.steps=100",
+                        "--risk.eval_horizons=[20]", "--risk.alarm_budget=0.1", "--json")  # fmt: skip
+    (row,) = json.loads(budget.stdout)["horizons"]
+    assert row["threshold_chosen_on"] == "validation episodes, for alarm budget 0.1"
+    assert row["validation_scores"]["alarm_rate"] <= 0.1 < row["validation_scores"]["alarm_rate"] + 0.02
+
+
+def test_the_alarm_budget_threshold_is_the_lowest_that_fires_on_at_most_that_share():
+    scores = np.array([0.9, 0.7, 0.7, 0.5, 0.2, 0.1, 0.1, 0.1, 0.0, 0.0])
+    assert threshold_for_alarm_budget(scores, 0.1) == 0.9  # one frame of ten
+    assert threshold_for_alarm_budget(scores, 0.2) == 0.9  # 0.7 would fire on three
+    assert threshold_for_alarm_budget(scores, 0.3) == 0.7
+    assert threshold_for_alarm_budget(scores, 0.0) > 0.9
+    assert threshold_for_alarm_budget(scores, 1.0) == 0.0
 
 
 def test_risk_train_refuses_data_without_interventions(tmp_path, capsys):

@@ -25,9 +25,10 @@ def render(report: dict) -> str:
         for r in report["horizons"]
     ]  # fmt: skip
     lines = [
-        f"risk predictor from {', '.join(report['inputs'])}; {report['held_out_episodes']} held-out episodes "
-        f"(seed {report['split_seed']}); threshold for recall {report['horizons'][0]['target_recall']:g} "
-        "chosen on them",
+        f"risk predictor from {', '.join(report['inputs'])}; split seed {report['split_seed']}: threshold "
+        f"chosen on {report['validation_episodes']} validation episodes "
+        f"({report['horizons'][0]['threshold_chosen_on'].split(', for ')[1]}), scored on "
+        f"{report['held_out_episodes']} held-out episodes",
         format_table(headers, rows),
     ]
     lines += [f"H={r['horizon']}: not measured: {r['skipped']}" for r in report["horizons"] if r["skipped"]]

@@ -31,6 +31,17 @@ def threshold_for_recall(scores: np.ndarray, positive: np.ndarray, target: float
     return float(pos_scores[k - 1])
 
 
+def threshold_for_alarm_budget(scores: np.ndarray, budget: float) -> float:
+    """The lowest threshold that fires (``scores >= threshold``) on at most ``budget`` of the frames."""
+    ordered = np.sort(np.asarray(scores, dtype=np.float64))
+    if ordered.size == 0:
+        return float("nan")
+    for candidate in np.unique(ordered):
+        if (ordered.size - np.searchsorted(ordered, candidate, "left")) / ordered.size <= budget:
+            return float(candidate)
+    return float(np.nextafter(ordered[-1], np.inf))
+
+
 def precision_recall(scores: np.ndarray, positive: np.ndarray, threshold: float) -> tuple[float, float]:
     """Precision and recall of firing at ``scores >= threshold``."""
     fired = np.asarray(scores) >= threshold

@@ -1,11 +1,13 @@
 """Fit risk predictors on round datasets and score them on held-out episodes.
 
 One model is fitted per horizon of ``--risk.eval_horizons`` (and ``--risk.horizon``, the one saved for
-deployment), on the same seeded split by episode: frames of one episode are strongly correlated, so a
-split by frame would score a model on near-copies of its training frames. Positives are rare (a few
-percent of robot frames), so the loss weighs them by the negative-to-positive ratio of the training
-frames. The threshold for ``--risk.target_recall`` is chosen on the held-out frames and stored in the
-saved model's config; the report says so (docs/risk.md).
+deployment), on the same seeded three-way split by episode: frames of one episode are strongly
+correlated, so a split by frame would score a model on near-copies of its training frames. Positives
+are rare (a few percent of robot frames), so the loss weighs them by the negative-to-positive ratio of
+the training frames. The firing threshold is chosen on the validation episodes, for
+``--risk.target_recall`` or, with ``--risk.alarm_budget``, for the share of frames an operator may be
+asked to watch; it is stored in the saved model's config. The held-out (test) episodes are scored
+once, at that threshold, and never used for a choice (docs/risk.md).
 """
 
 from __future__ import annotations
@@ -21,7 +23,12 @@ from torch import nn
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.risk.frames import RiskFrames, load_frames
-from lerobot_sirius.risk.metrics import auroc, precision_recall, threshold_for_recall
+from lerobot_sirius.risk.metrics import (
+    auroc,
+    precision_recall,
+    threshold_for_alarm_budget,
+    threshold_for_recall,
+)
 from lerobot_sirius.risk.model import RiskModel, RiskModelConfig
 from lerobot_sirius.risk.targets import risk_targets
 
@@ -44,14 +51,18 @@ class RiskConfig:
     horizon: int = 20
     # Horizons reported on held-out episodes (one model is fitted per horizon).
     eval_horizons: list[int] = field(default_factory=lambda: [10, 20, 40])
-    # The deployment threshold is the highest one whose held-out recall reaches this.
+    # The deployment threshold is the highest one whose validation recall reaches this...
     target_recall: float = 0.8
+    # ...or, when given, the lowest one that fires on at most this share of validation frames.
+    alarm_budget: float | None = None
     # Observation features to predict from (default: every low-dim observation feature).
     inputs: list[str] | None = None
     # Count DEMO frames as negatives (by default they are left out).
     demos_negative: bool = False
-    # Share of episodes held out for the report.
+    # Share of episodes held out for the report (the test episodes, scored once).
     held_out_fraction: float = 0.25
+    # Share of episodes the threshold is chosen on.
+    validation_fraction: float = 0.25
     hidden_dims: list[int] = field(default_factory=lambda: [256, 256])
     # A few hundred passes over a round or two of frames; 2000 steps overfitted (docs/risk.md, "Measured").
     steps: int = 300
@@ -65,6 +76,13 @@ class RiskConfig:
             raise SiriusDataError(f"--risk.target_recall={self.target_recall} must be in (0, 1]")
         if not 0 < self.held_out_fraction < 1:
             raise SiriusDataError(f"--risk.held_out_fraction={self.held_out_fraction} must be in (0, 1)")
+        if not 0 < self.validation_fraction < 1 - self.held_out_fraction:
+            raise SiriusDataError(
+                f"--risk.validation_fraction={self.validation_fraction} must be in (0, 1 - "
+                f"--risk.held_out_fraction={self.held_out_fraction}): some episodes must be left to train on"
+            )
+        if self.alarm_budget is not None and not 0 <= self.alarm_budget <= 1:
+            raise SiriusDataError(f"--risk.alarm_budget={self.alarm_budget} must be in [0, 1]")
         if not self.eval_horizons:
             raise SiriusDataError("--risk.eval_horizons must name at least one horizon")
         if min([self.horizon, *self.eval_horizons]) < 1:
@@ -85,15 +103,33 @@ class RiskTrainConfig:
     torch_threads: int = 1
 
 
-def split_episodes(episodes: np.ndarray, fraction: float, seed: int) -> np.ndarray:
-    """The held-out episodes: a seeded ``fraction`` of ``episodes`` (at least one, never all)."""
-    if episodes.size < 2:
+@dataclass(frozen=True)
+class EpisodeSplit:
+    """Episodes the threshold is chosen on (``validation``) and those scored once (``test``); the
+    rest train the model."""
+
+    validation: np.ndarray
+    test: np.ndarray
+
+
+def split_episodes(episodes: np.ndarray, cfg: RiskConfig) -> EpisodeSplit:
+    """A seeded split of ``episodes``: at least one for validation, one for the test, one to train."""
+    if episodes.size < 3:
         raise SiriusDataError(
-            f"--dataset.roots: {episodes.size} deployment episode(s) with robot frames; "
-            "a held-out split needs 2"
+            f"--dataset.roots: {episodes.size} deployment episode(s) with robot frames; a split into "
+            "training, validation and test episodes needs 3"
         )
-    count = min(max(round(fraction * episodes.size), 1), episodes.size - 1)
-    return np.sort(np.random.default_rng(seed).permutation(episodes)[:count])
+    n_test = min(max(round(cfg.held_out_fraction * episodes.size), 1), episodes.size - 2)
+    n_val = min(max(round(cfg.validation_fraction * episodes.size), 1), episodes.size - n_test - 1)
+    order = np.random.default_rng(cfg.seed).permutation(episodes)
+    return EpisodeSplit(validation=np.sort(order[n_test : n_test + n_val]), test=np.sort(order[:n_test]))
+
+
+def choose_threshold(scores: np.ndarray, positive: np.ndarray, cfg: RiskConfig) -> float:
+    """The threshold the configuration asks for, on the frames given (the validation frames)."""
+    if cfg.alarm_budget is None:
+        return threshold_for_recall(scores, positive, cfg.target_recall)
+    return threshold_for_alarm_budget(scores, cfg.alarm_budget)
 
 
 def fit(inputs: np.ndarray, positive: np.ndarray, config: RiskModelConfig, cfg: RiskConfig) -> RiskModel:
@@ -142,35 +178,48 @@ def unmeasurable(positive: np.ndarray, mask: np.ndarray, horizon: int, name: str
 
 
 def fit_horizon(
-    frames: RiskFrames, horizon: int, held_out: np.ndarray, cfg: RiskConfig
+    frames: RiskFrames, horizon: int, split: EpisodeSplit, cfg: RiskConfig
 ) -> tuple[RiskModel | None, dict]:
-    """Fit at ``horizon`` on the training episodes and score on ``held_out``: the model and its report
-    row; no model, and a row saying why (``skipped``), where a part lacks positives or negatives."""
+    """Fit at ``horizon`` on the training episodes, choose the threshold on the validation episodes and
+    score on the test episodes: the model and its report row; no model, and a row saying why
+    (``skipped``), where a part lacks positives or negatives."""
     used, positive = risk_targets(frames.labels, horizon, cfg.demos_negative)
     episode = frames.labels.episode_index
-    test = used & np.isin(episode, held_out)
-    train = used & ~test
+    validation = used & np.isin(episode, split.validation)
+    test = used & np.isin(episode, split.test)
+    train = used & ~validation & ~test
+    rule = (
+        f"alarm budget {cfg.alarm_budget}" if cfg.alarm_budget is not None else f"recall {cfg.target_recall}"
+    )
     row = {
         "horizon": horizon,
         "target_recall": cfg.target_recall,
+        "alarm_budget": cfg.alarm_budget,
+        "threshold_chosen_on": f"validation episodes, for {rule}",
         "train": counts(positive[train], episode[train]),
+        "validation": counts(positive[validation], episode[validation]),
         "held_out": counts(positive[test], episode[test]),
     }
-    reasons = [unmeasurable(positive, m, horizon, n) for m, n in ((train, "training"), (test, "held-out"))]
-    skipped = next((r for r in reasons if r is not None), None)
+    parts = ((train, "training"), (validation, "validation"), (test, "held-out"))
+    skipped = next(
+        (r for r in (unmeasurable(positive, m, horizon, n) for m, n in parts) if r is not None), None
+    )
     if skipped is not None:
         return None, {**row, "auroc": None, "threshold": None, "precision": None, "recall": None,
-                      "alarm_rate": None, "skipped": skipped}  # fmt: skip
+                      "alarm_rate": None, "validation_scores": None, "skipped": skipped}  # fmt: skip
     config = RiskModelConfig(frames.features, frames.dims, horizon, list(cfg.hidden_dims))
     model = fit(frames.inputs[train], positive[train], config, cfg)
-    scores = model.predict(frames.inputs[test])
-    truth = positive[test]
-    threshold = threshold_for_recall(scores, truth, cfg.target_recall)
-    precision, recall = precision_recall(scores, truth, threshold)
+    chosen = model.predict(frames.inputs[validation])
+    threshold = choose_threshold(chosen, positive[validation], cfg)
     model.config.threshold = threshold
-    alarm_rate = float((scores >= threshold).mean())
+    scores, truth = model.predict(frames.inputs[test]), positive[test]
+    precision, recall = precision_recall(scores, truth, threshold)
+    _, validation_recall = precision_recall(chosen, positive[validation], threshold)
+    on_validation = {"auroc": auroc(chosen, positive[validation]), "recall": validation_recall,
+                     "alarm_rate": float((chosen >= threshold).mean())}  # fmt: skip
     metrics = {"auroc": auroc(scores, truth), "threshold": threshold, "precision": precision,
-               "recall": recall, "alarm_rate": alarm_rate, "skipped": None}  # fmt: skip
+               "recall": recall, "alarm_rate": float((scores >= threshold).mean()),
+               "validation_scores": on_validation, "skipped": None}  # fmt: skip
     return model, {**row, **metrics}
 
 
@@ -183,12 +232,10 @@ def train_risk(cfg: RiskTrainConfig) -> dict:
             "from interventions (record a deployment with an operator)"
         )
     used_any, _ = risk_targets(frames.labels, max(cfg.risk.eval_horizons), cfg.risk.demos_negative)
-    held_out = split_episodes(
-        np.unique(frames.labels.episode_index[used_any]), cfg.risk.held_out_fraction, cfg.risk.seed
-    )
+    split = split_episodes(np.unique(frames.labels.episode_index[used_any]), cfg.risk)
     rows, saved, deployed = [], None, None
     for horizon in sorted({*cfg.risk.eval_horizons, cfg.risk.horizon}):
-        model, row = fit_horizon(frames, horizon, held_out, cfg.risk)
+        model, row = fit_horizon(frames, horizon, split, cfg.risk)
         if horizon in cfg.risk.eval_horizons:
             rows.append(row)
         if horizon != cfg.risk.horizon:
@@ -201,8 +248,10 @@ def train_risk(cfg: RiskTrainConfig) -> dict:
     report = {
         "datasets": [str(r) for r in cfg.dataset.roots],
         "inputs": frames.features,
-        "held_out_episodes": int(held_out.size),
+        "held_out_episodes": int(split.test.size),
+        "validation_episodes": int(split.validation.size),
         "split_seed": cfg.risk.seed,
+        "split": {"validation": split.validation.tolist(), "held_out": split.test.tolist()},
         "horizons": rows,
         "saved": None if saved is None else str(saved),
         "saved_horizon": cfg.risk.horizon,
