@@ -2,16 +2,23 @@
 operators handed to the robots that ask for help, riskiest first; in ``record`` and in ``rounds``."""
 
 import json
+import os
+import signal
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from lerobot.datasets.lerobot_dataset import LeRobotDataset
 from test_record import (  # noqa: F401  (weak_policy is a fixture)
+    check_clean_stop,
     classes_of,
     constant_risk,
     episode_columns,
+    sealed_episodes,
     weak_policy,
 )
 from test_rounds import CONFIG, rounds_command
@@ -196,3 +203,42 @@ def test_a_rounds_run_deploys_on_a_fleet_and_reports_it_per_robot(tmp_path, caps
     assert states.shape[1] == 2 and (states >= RobotState.WATCHED).sum(axis=1).max() == 1
     assert "deployment: a fleet of 2 robots with 1 operator(s), attention on_request" in done.stdout
     assert "fleet of 2 robots, 1 operators" in done.stdout and "ROHE x1000" in done.stdout
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_stops_a_fleet_session_keeping_every_saved_attempt_and_it_resumes(
+    tmp_path,
+    weak_policy,  # noqa: F811
+    capsys,
+    sig,
+):
+    """SIGTERM to the command (``kill``, a study stopping it) or SIGINT to its group (Ctrl-C) after an
+    attempt is saved: it exits with the signal's code, the dataset holds every saved attempt, and the
+    same command with ``--resume`` goes on from the next attempt's seed."""
+    fires, root = constant_risk(tmp_path / "fires", 10.0), tmp_path / "fleet"
+    log = tmp_path / "fleet.jsonl"
+    flags = ["record", "--env.type=robosuite", "--env.task=Lift", f"--env.episode_length={HORIZON}",
+             "--teleop.type=simulated", "--teleop.attention=on_request", f"--policy.path={weak_policy}",
+             f"--risk.path={fires}", f"--dataset.root={root}", "--dataset.keep_failed=true",
+             "--dataset.video=false", "--fleet.robots=2", f"--outcomes_log={log}"]  # fmt: skip
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "MUJOCO_GL": "osmesa"}
+    proc = subprocess.Popen([sys.executable, "-m", "lerobot_sirius", *flags, "--dataset.num_episodes=50"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
+                            start_new_session=True)  # fmt: skip
+    deadline = time.monotonic() + 300
+    while sealed_episodes(root) < 1 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert proc.poll() is None and sealed_episodes(root) >= 1, "no attempt saved in time"
+    sealed = sealed_episodes(root)
+    os.killpg(proc.pid, sig) if sig == signal.SIGINT else os.kill(proc.pid, sig)
+    stdout = proc.communicate(timeout=120)[0]
+    check_clean_stop(root, proc, stdout, sealed, sig.name)
+    kept = LeRobotDataset("local/fleet", root=root).num_episodes
+    before = [json.loads(line) for line in log.read_text().splitlines()]
+    assert sum(e["saved"] for e in before) == kept
+    assert main([*flags, "--dataset.num_episodes=2", "--resume=true"]) == 0
+    capsys.readouterr()
+    after = [json.loads(line) for line in log.read_text().splitlines()]
+    assert LeRobotDataset("local/fleet", root=root).num_episodes == kept + 2
+    seeds = [e["seed"] for e in after]
+    assert len(set(seeds)) == len(seeds) and min(seeds[len(before) :]) > max(seeds[: len(before)])

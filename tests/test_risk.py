@@ -1,14 +1,17 @@
 """The help-request predictor: targets at a horizon, its metrics, and `lerobot-sirius risk-train`."""
 
+import dataclasses
 import json
 import subprocess
 from itertools import product
 
 import numpy as np
 import pytest
+from test_record import constant_risk, weak_policy  # noqa: F401  (weak_policy is a fixture)
 
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.labels import DataClass
+from lerobot_sirius.data.round_dataset import read_episodes
 from lerobot_sirius.hub import check_policy_folder
 from lerobot_sirius.risk.frames import load_frames
 from lerobot_sirius.risk.metrics import (
@@ -19,6 +22,8 @@ from lerobot_sirius.risk.metrics import (
 )
 from lerobot_sirius.risk.model import RiskModel
 from lerobot_sirius.risk.targets import risk_targets
+from lerobot_sirius.rounds.layout import RunLayout
+from lerobot_sirius.rounds.risk_stage import risk_roots
 from lerobot_sirius.testing.datasets import Episode, frame_labels, low_dim_features, write_dataset
 
 D, R, I = DataClass.DEMO, DataClass.ROBOT, DataClass.INTV
@@ -41,6 +46,44 @@ def test_targets_at_a_horizon():
     assert positive.tolist() == [0, 0, 0, 1, 1, 1, 0, 0, 1, 1, 1, 0, 0, 0]
     used, positive = risk_targets(labels, horizon=2, demos_negative=True)
     assert used[11:].tolist() == [1, 1, 1] and not positive[11:].any()
+
+
+def test_a_failure_nobody_stepped_into_is_positive_in_its_last_frames():
+    success = np.zeros(18, dtype=bool)
+    success[11] = True  # episode 1 succeeded; episodes 0 and 2 failed, 2 with an intervention
+    labels = dataclasses.replace(frame_labels([[R] * 6, [R] * 6, [R, R, I, I, R, R]]), success=success)
+    used, positive = risk_targets(labels, horizon=2)
+    assert positive.tolist() == [0, 0, 0, 0, 1, 1] + [0] * 6 + [1, 1, 1, 0, 0, 0]
+    assert used[:12].all()
+    _, unseen_ignored = risk_targets(labels, horizon=2, unseen_failures=False)
+    assert not unseen_ignored[:12].any()
+
+
+def test_attempts_dropped_as_failed_reach_the_predictors_training_data(tmp_path, weak_policy, capsys):  # noqa: F811
+    """Deployed with an operator who waits for calls that never come, the weak policy fails alone: each
+    attempt is dropped from the round, kept in the dropped store, and its last frames are positives
+    of the next round's predictor."""
+    layout = RunLayout(tmp_path / "run")
+    silent = constant_risk(tmp_path / "silent", -10.0)
+    code = main(["record", "--env.type=robosuite", "--env.task=Lift", "--env.episode_length=40",
+                 "--teleop.type=simulated", "--teleop.attention=on_request", f"--policy.path={weak_policy}",
+                 f"--risk.path={silent}", f"--dataset.root={layout.round_dataset(1)}",
+                 "--dataset.num_episodes=1", "--dataset.keep_failed=false",
+                 f"--dataset.dropped_root={layout.dropped(1)}",
+                 "--dataset.video=false"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0, out
+    summary = json.loads(out[out.index("{") :])
+    assert summary["stopped_by"] == "too_many_failures" and summary["episodes_saved"] == 0
+    episodes = read_episodes(layout.dropped(1))
+    assert len(episodes) == summary["dropped_failed"] == 2 and not episodes.success.any()
+    layout.memory(1).mkdir(parents=True)
+    assert risk_roots(layout, 2) == [layout.memory(1), layout.dropped(1)]
+    assert risk_roots(layout, 1) == [layout.memory(0)]
+    frames = load_frames([layout.dropped(1)], ["observation.state"])
+    used, positive = risk_targets(frames.labels, 20)
+    ends = np.r_[np.flatnonzero(np.diff(frames.labels.episode_index)), len(frames.labels) - 1]
+    assert positive[ends].all() and positive.sum() == 2 * 20 and used.all()
 
 
 def test_auroc_matches_pairwise_count():

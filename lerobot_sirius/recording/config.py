@@ -40,6 +40,24 @@ class RecordDatasetConfig:
     # Save episodes that end without success; false drops them (the paper trains on successful team
     # episodes only) and counts them in the summary's ``dropped_failed``.
     keep_failed: bool = True
+    # With keep_failed=false: save the dropped attempts in this dataset of their own instead of
+    # throwing them away, so that the risk predictor can learn from failures nobody stepped into.
+    dropped_root: Path | None = None
+
+    def __post_init__(self) -> None:
+        if self.dropped_root is not None and self.keep_failed:
+            raise SiriusDataError(
+                "--dataset.dropped_root keeps the attempts --dataset.keep_failed=false drops; with "
+                "keep_failed=true nothing is dropped"
+            )
+        if (
+            self.dropped_root is not None
+            and self.root is not None
+            and Path(self.dropped_root) == Path(self.root)
+        ):
+            raise SiriusDataError(
+                f"--dataset.dropped_root={self.dropped_root} must differ from --dataset.root"
+            )
 
     def resolve_root(self) -> Path:
         return resolve_root(self.root, self.repo_id)

@@ -19,9 +19,11 @@ the operator is told whether the robot requests help (docs/risk.md).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import logging
 import os
+import shutil
 import sys
 import time
 from collections.abc import Callable, Generator, Iterator
@@ -54,7 +56,7 @@ from lerobot_sirius.recording.config import SIMULATED_TELEOP, RecordConfig
 from lerobot_sirius.recording.interrupts import InterruptGuard
 from lerobot_sirius.recording.live_view import LiveView
 from lerobot_sirius.recording.rate import RateKeeper
-from lerobot_sirius.recording.writer import RoundWriter
+from lerobot_sirius.recording.writer import RoundWriter, killed_in_creation
 from lerobot_sirius.risk.help import HelpMonitor
 from lerobot_sirius.robots.episodic import EpisodicRobot
 from lerobot_sirius.robots.robosuite_robot import RobosuiteRobot
@@ -254,6 +256,8 @@ class Session:
     # Episodes attempted so far in this dataset (saved, dropped as failed, or re-recorded); episode
     # attempt ``a`` resets the world with seed ``cfg.seed + a``.
     attempts: int = 0
+    # Where attempts dropped as failed go (``--dataset.dropped_root``), if anywhere.
+    dropped: RoundWriter | None = None
 
     def log_outcome(self, outcome: EpisodeOutcome, saved: bool) -> None:
         """One JSON line per finished attempt in ``--outcomes_log`` (with the operator's trace)."""
@@ -544,7 +548,10 @@ def record_episodes(s: Session, attempt: Callable[[Session], EpisodeOutcome] = n
             attempts["missed_failures"] += outcome.missed
         s.attempts += 1
         if not keep:
-            s.writer.discard()
+            if outcome.reason in SAVED_REASONS and s.dropped is not None:
+                s.writer.divert(s.dropped)
+            else:
+                s.writer.discard()
             if outcome.reason in SAVED_REASONS:
                 dropped += 1
                 if dropped > cfg.dataset.num_episodes:
@@ -584,6 +591,18 @@ def record_episodes(s: Session, attempt: Callable[[Session], EpisodeOutcome] = n
     return summary
 
 
+def open_dropped(cfg: RecordConfig, features: dict[str, dict], robot_type: str) -> RoundWriter | None:
+    """The dataset of ``--dataset.dropped_root``, created or appended to, with the round's features."""
+    root = cfg.dataset.dropped_root
+    if root is None:
+        return None
+    if Path(root).exists() and killed_in_creation(Path(root)):
+        shutil.rmtree(root)
+    name = f"{cfg.dataset.repo_id}_dropped"
+    side = dataclasses.replace(cfg.dataset, root=root, repo_id=name, dropped_root=None, keep_failed=True)
+    return RoundWriter.open(side, features, robot_type, resume=Path(root).exists())
+
+
 @contextlib.contextmanager
 def open_session(cfg: RecordConfig, buffer: EpisodeSink | None = None) -> Iterator[Session]:
     """The robot, operator, policy and writer of one session, connected, and closed again afterwards.
@@ -605,6 +624,7 @@ def open_session(cfg: RecordConfig, buffer: EpisodeSink | None = None) -> Iterat
     teleop = None
     listener = None
     writer = buffer
+    dropped = None
     view = LiveView(cfg.display_data, cfg.display.save)
     try:
         with device_errors(device_label("--robot", robot.config)):
@@ -613,6 +633,8 @@ def open_session(cfg: RecordConfig, buffer: EpisodeSink | None = None) -> Iterat
         check_teleop_actions(teleop, list(features[ACTION]["names"]))
         if buffer is None:
             writer = RoundWriter.open(cfg.dataset, features, robot.name, cfg.resume)
+            dropped = open_dropped(cfg, features, robot.name)
+            writer.copy_frames = dropped is not None
             listener, keys = session_keys(teleop)
             print_bindings(teleop, keyboard=listener is not None)
         else:
@@ -623,11 +645,13 @@ def open_session(cfg: RecordConfig, buffer: EpisodeSink | None = None) -> Iterat
             yield Session(
                 cfg, robot, teleop, policy, writer, features, episode_task(cfg, robot),
                 RateKeeper(cfg.dataset.fps, realtime), view, interrupts, keys, help_monitor,
-                attempts=previous_attempts(cfg, writer),
+                attempts=previous_attempts(cfg, writer), dropped=dropped,
             )  # fmt: skip
     finally:
         if writer is not None:
             writer.close()
+        if dropped is not None:
+            dropped.close()
         if listener is not None:
             listener.stop()
         if teleop is not None and teleop.is_connected:

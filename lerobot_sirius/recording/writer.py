@@ -61,6 +61,9 @@ class RoundWriter:
         self.preintv_frames = preintv_frames
         self.created = created
         self.image_writer_threads = image_writer_threads
+        # The episode in progress as it was added, kept only where it may be diverted (``divert``).
+        self.copy_frames = False
+        self.copied: list[tuple[dict, DataClass]] = []
 
     @classmethod
     def open(
@@ -115,7 +118,19 @@ class RoundWriter:
         return 0 if buffer is None else int(buffer["size"])
 
     def add(self, frame: dict, data_class: DataClass) -> None:
+        if self.copy_frames:  # copied first: LeRobot's add_frame takes entries out of the frame
+            self.copied.append((dict(frame), data_class))
         self.dataset.add_frame(label_frame(frame, data_class, self.round_index))
+
+    def divert(self, other: RoundWriter) -> int:
+        """Save the episode in progress into ``other`` (as a failure) instead of here; returns its index
+        there. Needs ``copy_frames``, set before the episode began."""
+        for frame, data_class in self.copied:
+            other.add(frame, data_class)
+        other.mark_outcome(False)
+        index = other.save()
+        self.discard()
+        return index
 
     def mark_outcome(self, success: bool) -> None:
         """Operator's verdict: success sets the last frame's ``next.success``, failure clears them all."""
@@ -127,6 +142,7 @@ class RoundWriter:
 
     def discard(self) -> None:
         """Drop the episode in progress (re-record, interrupt)."""
+        self.copied = []
         if self.buffered_frames:
             self.dataset.clear_episode_buffer()
 
@@ -137,6 +153,7 @@ class RoundWriter:
         terminal's Ctrl-C and die in the middle of the save.
         """
         index = self.num_episodes
+        self.copied = []
         with SuppressProgressBars():
             save_episode(self.dataset, self.preintv_frames, parallel_encoding=False)
         self._seal()

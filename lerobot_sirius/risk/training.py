@@ -59,6 +59,8 @@ class RiskConfig:
     inputs: list[str] | None = None
     # Count DEMO frames as negatives (by default they are left out).
     demos_negative: bool = False
+    # Count the last H frames of a failed episode nobody intervened in as positives (it needed help).
+    unseen_failures: bool = True
     # Share of episodes held out for the report (the test episodes, scored once).
     held_out_fraction: float = 0.25
     # Share of episodes the threshold is chosen on.
@@ -183,7 +185,7 @@ def fit_horizon(
     """Fit at ``horizon`` on the training episodes, choose the threshold on the validation episodes and
     score on the test episodes: the model and its report row; no model, and a row saying why
     (``skipped``), where a part lacks positives or negatives."""
-    used, positive = risk_targets(frames.labels, horizon, cfg.demos_negative)
+    used, positive = risk_targets(frames.labels, horizon, cfg.demos_negative, cfg.unseen_failures)
     episode = frames.labels.episode_index
     validation = used & np.isin(episode, split.validation)
     test = used & np.isin(episode, split.test)
@@ -231,7 +233,9 @@ def train_risk(cfg: RiskTrainConfig) -> dict:
             f"--dataset.roots={[str(r) for r in cfg.dataset.roots]}: no INTV frames; the predictor learns "
             "from interventions (record a deployment with an operator)"
         )
-    used_any, _ = risk_targets(frames.labels, max(cfg.risk.eval_horizons), cfg.risk.demos_negative)
+    used_any, _ = risk_targets(
+        frames.labels, max(cfg.risk.eval_horizons), cfg.risk.demos_negative, cfg.risk.unseen_failures
+    )
     split = split_episodes(np.unique(frames.labels.episode_index[used_any]), cfg.risk)
     rows, saved, deployed = [], None, None
     for horizon in sorted({*cfg.risk.eval_horizons, cfg.risk.horizon}):

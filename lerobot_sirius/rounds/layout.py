@@ -44,6 +44,10 @@ class RunLayout:
         included (``record --outcomes_log``)."""
         return self.root / "rounds" / f"round_{r:03d}.outcomes.jsonl"
 
+    def dropped(self, r: int) -> Path:
+        """Round ``r``'s attempts dropped as failed, kept for the risk predictor (not for the policy)."""
+        return self.root / "rounds" / f"round_{r:03d}.dropped"
+
     def fleet_timeline(self, r: int) -> Path:
         """Each frame's state of every robot of round ``r``'s fleet (``record --fleet.timeline``; of the
         round's last session when it was resumed)."""

@@ -93,9 +93,11 @@ def session_config(
 def record_config(
     cfg: RoundsConfig, layout: RunLayout, r: int, episodes: int, policy: Path | None, stop_intv: int | None
 ) -> RecordConfig:
-    """A ``lerobot-sirius record`` session appending to round ``r``'s dataset; failures are dropped."""
+    """A ``lerobot-sirius record`` session appending to round ``r``'s dataset; failures are dropped from
+    it, and a deployment round keeps them aside for the risk predictor (``RunLayout.dropped``)."""
     dataset = session_dataset(cfg, layout.round_dataset(r), f"round_{r:03d}", episodes, r)
     dataset.keep_failed = False
+    dataset.dropped_root = layout.dropped(r) if r >= 1 else None
     stop = StopConfig(intv_frames=stop_intv)
     seed = cfg.seed + ROUND_SEED_STRIDE * r
     help_cfg, log = round_help(cfg, layout, r), layout.outcomes(r)
