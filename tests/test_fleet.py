@@ -242,3 +242,19 @@ def test_a_signal_stops_a_fleet_session_keeping_every_saved_attempt_and_it_resum
     assert LeRobotDataset("local/fleet", root=root).num_episodes == kept + 2
     seeds = [e["seed"] for e in after]
     assert len(set(seeds)) == len(seeds) and min(seeds[len(before) :]) > max(seeds[: len(before)])
+
+
+def test_a_fleet_runs_for_a_fixed_time_and_counts_what_ended_on_its_clock(tmp_path, weak_policy, capsys):  # noqa: F811
+    """Fleet-DAgger's fixed time: the session ends when the clock reaches --fleet.horizon_frames, the
+    attempt it cut is not saved, and the throughput counts every success that ended on the clock."""
+    fires, timeline = constant_risk(tmp_path / "fires", 10.0), tmp_path / "timeline.json"
+    summary = deploy(capsys, tmp_path / "fleet", weak_policy, fires, 50, "--fleet.robots=2",
+                     "--fleet.horizon_frames=150", f"--fleet.timeline={timeline}")  # fmt: skip
+    metrics = summary["fleet"]
+    assert summary["stopped_by"] == "fleet.horizon_frames" and summary["discarded"] == 1
+    assert metrics["clock_frames"] == metrics["horizon_frames"] == 150
+    assert len(json.loads(timeline.read_text())["frames"]) == 150
+    log = outcomes(tmp_path / "fleet")
+    assert metrics["attempts"] == len(log) == summary["episodes_saved"]
+    assert metrics["successes"] <= metrics["throughput"] <= metrics["successes"] + 1
+    assert sum(e["frames"] for e in log) <= 2 * 150

@@ -94,10 +94,15 @@ class FleetConfig:
     operators: int = 1
     # Write each frame's state of every robot (alone, waiting, watched, driven) to this JSON file.
     timeline: Path | None = None
+    # Run for this many frames of the fleet's clock (Fleet-DAgger's fixed time), unless
+    # --dataset.num_episodes are saved first; attempts still running then are not counted.
+    horizon_frames: int | None = None
 
     def __post_init__(self) -> None:
         if self.robots < 1:
             raise SiriusDataError(f"--fleet.robots={self.robots} must be at least 1")
+        if self.horizon_frames is not None and self.horizon_frames < 1:
+            raise SiriusDataError(f"--fleet.horizon_frames={self.horizon_frames} must be at least 1")
         if not 1 <= self.operators <= self.robots:
             raise SiriusDataError(
                 f"--fleet.operators={self.operators} must be between 1 and --fleet.robots={self.robots}"

@@ -28,6 +28,7 @@ from pathlib import Path
 
 from lerobot_sirius.recording.config import RecordConfig
 from lerobot_sirius.recording.loop import (
+    CLOCK_REASON,
     SAVED_REASONS,
     EpisodeOutcome,
     Session,
@@ -210,6 +211,8 @@ class Fleet:
         while s.attempts not in self.finished:
             if s.interrupts.requested:
                 return EpisodeOutcome("interrupt", 0, 0, False)
+            if self.out_of_time():
+                return EpisodeOutcome(CLOCK_REASON, 0, 0, False)
             self.tick()
         result = self.finished.pop(s.attempts)
         for frame, data_class in result.frames:
@@ -217,12 +220,22 @@ class Fleet:
         self.taken.append(result.outcome.record())
         return result.outcome
 
+    def out_of_time(self) -> bool:
+        """Whether the fleet's clock has reached ``--fleet.horizon_frames``."""
+        horizon = self.cfg.fleet.horizon_frames
+        return horizon is not None and len(self.timeline) >= horizon
+
     def summary(self) -> dict:
-        """``fleet_metrics`` of the attempts taken, and how busy the operators were on the fleet's clock."""
+        """``fleet_metrics`` of the attempts taken, how busy the operators were on the fleet's clock, and
+        the throughput: successes of every attempt that ended on the clock, also those finished after an
+        earlier one the clock cut (they are not saved: attempts are saved in order)."""
         metrics = fleet_metrics(self.taken, len(self.robots), self.operators)
         clock = len(self.timeline)
         busy = metrics["attended_frames"] / (self.operators * clock) if clock else None
-        return {**metrics, "clock_frames": clock, "operators_busy": busy}
+        ended = [r.outcome for r in self.finished.values() if r.outcome.reason in SAVED_REASONS]
+        throughput = metrics["successes"] + sum(o.success for o in ended)
+        return {**metrics, "clock_frames": clock, "horizon_frames": self.cfg.fleet.horizon_frames,
+                "operators_busy": busy, "throughput": throughput}  # fmt: skip
 
     def write_timeline(self, path: Path) -> None:
         """The per-frame states of every robot, as JSON (``--fleet.timeline``; codes: ``RobotState``)."""

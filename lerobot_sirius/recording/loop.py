@@ -72,6 +72,8 @@ OUTCOME_FEATURES: dict[str, dict] = {
 HANDOVER_FEATURES: dict[str, dict] = {HANDOVER_FEATURE: {"dtype": "bool", "shape": (1,), "names": None}}
 # Episode end reasons that keep the episode; "rerecord" and "interrupt" discard it.
 SAVED_REASONS = ("success", "failure", "horizon", "operator_end", "stop")
+# An attempt a fleet's clock ran out on (``--fleet.horizon_frames``): discarded, and the session ends.
+CLOCK_REASON = "clock"
 KEYBOARD_BINDINGS = {
     "right arrow": "end the episode (saved)",
     "left arrow": "re-record the episode (discarded)",
@@ -527,10 +529,11 @@ def record_episodes(s: Session, attempt: Callable[[Session], EpisodeOutcome] = n
     progress = tqdm(total=cfg.dataset.num_episodes, desc=f"round {s.writer.round_index}", unit="episode")
     while len(saved) < cfg.dataset.num_episodes:
         outcome = attempt(s)
-        if outcome.reason == "interrupt":
+        if outcome.reason in ("interrupt", CLOCK_REASON):
             s.writer.discard()
             discarded += 1
-            stopped_by = s.interrupts.signal_name or "interrupt"
+            clock = outcome.reason == CLOCK_REASON
+            stopped_by = "fleet.horizon_frames" if clock else s.interrupts.signal_name or "interrupt"
             break
         if outcome.reason == "estop":
             s.writer.discard()

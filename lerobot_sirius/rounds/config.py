@@ -309,6 +309,10 @@ class RoundsConfig:
                 "--fleet.timeline is record's: rounds writes each round's to "
                 "RUN/rounds/round_NNN.fleet_timeline.json"
             )
+        if self.fleet.horizon_frames is not None:
+            raise SiriusDataError(
+                "--fleet.horizon_frames is record's: a round ends at its episode count or INTV target"
+            )
 
     @property
     def task_name(self) -> str:
