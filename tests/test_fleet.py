@@ -258,3 +258,38 @@ def test_a_fleet_runs_for_a_fixed_time_and_counts_what_ended_on_its_clock(tmp_pa
     assert metrics["attempts"] == len(log) == summary["episodes_saved"]
     assert metrics["successes"] <= metrics["throughput"] <= metrics["successes"] + 1
     assert sum(e["frames"] for e in log) <= 2 * 150
+
+
+def asking_runs(states: np.ndarray) -> np.ndarray:
+    """Per frame and robot, the frame since which it has wanted an operator (-1: it does not)."""
+    since = np.full(states.shape, -1)
+    for t, row in enumerate(states):
+        for j, state in enumerate(row):
+            if state >= RobotState.WAITING:
+                since[t, j] = since[t - 1, j] if t and since[t - 1, j] >= 0 else t
+    return since
+
+
+def test_fifo_gives_a_free_operator_to_the_robot_that_has_waited_longest_and_random_is_seeded(
+    tmp_path,
+    weak_policy,  # noqa: F811
+    capsys,
+):
+    risk = varied_risk(tmp_path / "risk")
+    timelines = {}
+    for name, allocator in (("fifo", "fifo"), ("random", "random"), ("random_again", "random")):
+        path = tmp_path / f"{name}.json"
+        deploy(capsys, tmp_path / name, weak_policy, risk, 4, "--fleet.robots=3",
+               f"--fleet.allocator={allocator}", f"--fleet.timeline={path}")  # fmt: skip
+        timelines[name] = np.array(json.loads(path.read_text())["frames"])
+    states = timelines["fifo"]
+    since, attended = asking_runs(states), states >= RobotState.WATCHED
+    handed = 0
+    for t in range(1, len(states)):
+        for j in np.flatnonzero(attended[t] & ~attended[t - 1]):
+            waiting = np.flatnonzero(states[t] == RobotState.WAITING)
+            assert all(since[t, k] >= since[t, j] for k in waiting), (t, j, since[t])
+            handed += bool(waiting.size)
+    assert handed > 0  # some hand-overs had a choice to make
+    np.testing.assert_array_equal(timelines["random"], timelines["random_again"])
+    assert (timelines["random"] >= RobotState.WATCHED).sum(axis=1).max() == 1

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import StrEnum
 from pathlib import Path
 
 from lerobot.envs.configs import EnvConfig
 from lerobot.robots.config import RobotConfig
 
 from lerobot_sirius.data.round_dataset import DEFAULT_PREINTV_FRAMES
-from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.errors import SiriusDataError, check_choice
 from lerobot_sirius.references import PolicyRef, resolve_root
 from lerobot_sirius.risk.help import HelpConfig
 from lerobot_sirius.teleop.config import GatedTeleopConfig, waits_for_requests
@@ -85,6 +86,15 @@ class DisplayConfig:
     save: Path | None = None
 
 
+class Allocator(StrEnum):
+    """Which waiting robot a free operator goes to: the riskiest, the one that has waited longest, or
+    one drawn at random (seeded by ``--seed``)."""
+
+    RISK = "risk"
+    FIFO = "fifo"
+    RANDOM = "random"
+
+
 @dataclass
 class FleetConfig:
     """``--fleet.*``: several simulated robots side by side, watched by fewer operators who come when a
@@ -94,6 +104,7 @@ class FleetConfig:
     operators: int = 1
     # Write each frame's state of every robot (alone, waiting, watched, driven) to this JSON file.
     timeline: Path | None = None
+    allocator: str = Allocator.RISK.value
     # Run for this many frames of the fleet's clock (Fleet-DAgger's fixed time), unless
     # --dataset.num_episodes are saved first; attempts still running then are not counted.
     horizon_frames: int | None = None
@@ -101,6 +112,7 @@ class FleetConfig:
     def __post_init__(self) -> None:
         if self.robots < 1:
             raise SiriusDataError(f"--fleet.robots={self.robots} must be at least 1")
+        check_choice(self.allocator, list(Allocator), "--fleet.allocator")
         if self.horizon_frames is not None and self.horizon_frames < 1:
             raise SiriusDataError(f"--fleet.horizon_frames={self.horizon_frames} must be at least 1")
         if not 1 <= self.operators <= self.robots:

@@ -26,7 +26,9 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from pathlib import Path
 
-from lerobot_sirius.recording.config import RecordConfig
+import numpy as np
+
+from lerobot_sirius.recording.config import Allocator, RecordConfig
 from lerobot_sirius.recording.loop import (
     CLOCK_REASON,
     SAVED_REASONS,
@@ -60,6 +62,7 @@ class FleetRobot:
     frames: Generator[None, None, EpisodeOutcome] | None = None
     assigned: bool = False
     waited: int = 0  # frames of the current attempt spent waiting for an operator
+    asking_since: int | None = None  # clock frame since which it has wanted an operator
 
     @property
     def operator(self) -> SimulatedOperator:
@@ -152,6 +155,7 @@ class Fleet:
     timeline: list[list[int]] = field(default_factory=list)  # per frame, each robot's RobotState
 
     def __post_init__(self) -> None:
+        self.rng = np.random.default_rng(self.cfg.seed)
         for robot in self.robots:
             self.start(robot)
 
@@ -163,7 +167,7 @@ class Fleet:
         """Give ``robot`` the next attempt and run it to its first frame's allocation."""
         robot.attempt, self.next_attempt = self.next_attempt, self.next_attempt + 1
         robot.session.attempts, robot.buffer.frames = robot.attempt, []
-        robot.assigned, robot.waited = False, 0
+        robot.assigned, robot.waited, robot.asking_since = False, 0, None
         robot.frames = episode_frames(robot.session, robot.attempt)
         self.advance(robot)
 
@@ -178,19 +182,30 @@ class Fleet:
             self.start(robot)
 
     def allocate(self) -> None:
-        """Release the operators nobody wants any more, then hand the free ones out, riskiest first."""
+        """Release the operators nobody wants any more, then hand the free ones out in the order of
+        ``--fleet.allocator``."""
         for robot in self.robots:
-            robot.assigned = robot.assigned and robot.operator.wants_attention
+            wants = robot.operator.wants_attention
+            robot.assigned = robot.assigned and wants
+            if not wants:
+                robot.asking_since = None
+            elif robot.asking_since is None:
+                robot.asking_since = len(self.timeline)
         free = self.operators - sum(r.assigned for r in self.robots)
-        queue = sorted(
-            (r for r in self.robots if r.operator.wants_attention and not r.assigned),
-            key=lambda r: (-r.risk, r.index),
-        )
+        queue = self.order([r for r in self.robots if r.operator.wants_attention and not r.assigned])
         for robot in queue[:free]:
             robot.assigned = True
         for robot in self.robots:
             robot.operator.assign(robot.assigned)
             robot.waited += robot.operator.wants_attention and not robot.assigned
+
+    def order(self, waiting: list[FleetRobot]) -> list[FleetRobot]:
+        """The waiting robots in the order free operators go to them."""
+        if self.cfg.fleet.allocator == Allocator.FIFO:
+            return sorted(waiting, key=lambda r: (r.asking_since, r.index))
+        if self.cfg.fleet.allocator == Allocator.RANDOM:
+            return [waiting[i] for i in self.rng.permutation(len(waiting))]
+        return sorted(waiting, key=lambda r: (-r.risk, r.index))
 
     def state(self, robot: FleetRobot) -> RobotState:
         if robot.operator.watch.active:
