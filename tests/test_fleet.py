@@ -293,3 +293,60 @@ def test_fifo_gives_a_free_operator_to_the_robot_that_has_waited_longest_and_ran
     assert handed > 0  # some hand-overs had a choice to make
     np.testing.assert_array_equal(timelines["random"], timelines["random_again"])
     assert (timelines["random"] >= RobotState.WATCHED).sum(axis=1).max() == 1
+
+
+def attempt_starts(log: list[dict], robots: int) -> list[set[int]]:
+    """Per robot, the clock frames at which it began a new attempt (its attempts follow each other)."""
+    starts = [{0} for _ in range(robots)]
+    ends = [0] * robots
+    for record in sorted(log, key=lambda e: e["attempt"]):
+        ends[record["robot"]] += record["frames"]
+        starts[record["robot"]].add(ends[record["robot"]])
+    return starts
+
+
+def preemptions(states: np.ndarray, log: list[dict]) -> list[tuple[int, int, int]]:
+    """(frame, robot that lost its operator while it still wanted one, robot that got it): a robot
+    beginning a new attempt has not lost its operator, it has let it go."""
+    attended, starts = states >= RobotState.WATCHED, attempt_starts(log, states.shape[1])
+    found = []
+    for t in range(1, len(states)):
+        lost = [
+            a
+            for a in np.flatnonzero(attended[t - 1] & (states[t] == RobotState.WAITING))
+            if t not in starts[a]
+        ]
+        got = np.flatnonzero(attended[t] & ~attended[t - 1])
+        found += [(t, int(a), int(b)) for a, b in zip(lost, got, strict=False)]
+    return found
+
+
+def test_with_pre_emption_an_operator_leaves_for_a_riskier_robot_after_the_minimum_time(
+    tmp_path,
+    weak_policy,  # noqa: F811
+    capsys,
+):
+    """Two robots that always ask, one operator: without pre-emption the operator stays while its
+    robot wants it; with --fleet.min_intervention_frames=10 it moves to the riskier robot, never
+    before it has stayed 10 frames, and an operator in control hands control back as it goes."""
+    risk = varied_risk(tmp_path / "risk")
+    timelines = {}
+    for name, extra in (("stay", []), ("preempt", ["--fleet.min_intervention_frames=10"])):
+        path = tmp_path / f"{name}.json"
+        deploy(capsys, tmp_path / name, weak_policy, risk, 3, "--fleet.robots=2",
+               f"--fleet.timeline={path}", *extra)  # fmt: skip
+        timelines[name] = np.array(json.loads(path.read_text())["frames"])
+    assert preemptions(timelines["stay"], outcomes(tmp_path / "stay")) == []
+    states = timelines["preempt"]
+    moves = preemptions(states, outcomes(tmp_path / "preempt"))
+    assert moves, "no pre-emption happened"
+    attended = states >= RobotState.WATCHED
+    for t, lost, _ in moves:
+        held = 0
+        while t - 1 - held >= 0 and attended[t - 1 - held, lost]:
+            held += 1
+        assert held >= 10, (t, lost, held)
+    log = outcomes(tmp_path / "preempt")
+    reasons = [e["reason"] for a in log for e in a["operator"]["events"] if e["kind"] == "handback"]
+    driven_lost = [1 for t, lost, _ in moves if states[t - 1, lost] == RobotState.DRIVEN]
+    assert reasons.count("preempted") >= len(driven_lost)

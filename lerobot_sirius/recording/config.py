@@ -105,6 +105,9 @@ class FleetConfig:
     # Write each frame's state of every robot (alone, waiting, watched, driven) to this JSON file.
     timeline: Path | None = None
     allocator: str = Allocator.RISK.value
+    # Pre-emption: an operator who has had a robot for at least this many frames goes to a riskier
+    # robot that waits (None: an operator stays until its robot no longer wants one).
+    min_intervention_frames: int | None = None
     # Run for this many frames of the fleet's clock (Fleet-DAgger's fixed time), unless
     # --dataset.num_episodes are saved first; attempts still running then are not counted.
     horizon_frames: int | None = None
@@ -113,6 +116,14 @@ class FleetConfig:
         if self.robots < 1:
             raise SiriusDataError(f"--fleet.robots={self.robots} must be at least 1")
         check_choice(self.allocator, list(Allocator), "--fleet.allocator")
+        if self.min_intervention_frames is not None and self.allocator != Allocator.RISK:
+            raise SiriusDataError(
+                "--fleet.min_intervention_frames pre-empts for a riskier robot: use --fleet.allocator=risk"
+            )
+        if self.min_intervention_frames is not None and self.min_intervention_frames < 1:
+            raise SiriusDataError(
+                f"--fleet.min_intervention_frames={self.min_intervention_frames} must be at least 1"
+            )
         if self.horizon_frames is not None and self.horizon_frames < 1:
             raise SiriusDataError(f"--fleet.horizon_frames={self.horizon_frames} must be at least 1")
         if not 1 <= self.operators <= self.robots:

@@ -63,6 +63,7 @@ class FleetRobot:
     assigned: bool = False
     waited: int = 0  # frames of the current attempt spent waiting for an operator
     asking_since: int | None = None  # clock frame since which it has wanted an operator
+    assigned_at: int = 0  # clock frame at which its operator came
 
     @property
     def operator(self) -> SimulatedOperator:
@@ -194,10 +195,31 @@ class Fleet:
         free = self.operators - sum(r.assigned for r in self.robots)
         queue = self.order([r for r in self.robots if r.operator.wants_attention and not r.assigned])
         for robot in queue[:free]:
-            robot.assigned = True
+            self.give(robot)
+        for robot in queue[free:]:
+            victim = self.preemptable(robot)
+            if victim is not None:
+                victim.operator.release()
+                victim.assigned = False
+                self.give(robot)
         for robot in self.robots:
             robot.operator.assign(robot.assigned)
             robot.waited += robot.operator.wants_attention and not robot.assigned
+
+    def give(self, robot: FleetRobot) -> None:
+        robot.assigned, robot.assigned_at = True, len(self.timeline)
+
+    def preemptable(self, robot: FleetRobot) -> FleetRobot | None:
+        """The least risky robot whose operator has stayed ``--fleet.min_intervention_frames`` and which
+        is less risky than ``robot`` (None: no pre-emption, or nobody to take the operator from)."""
+        least = self.cfg.fleet.min_intervention_frames
+        if least is None:
+            return None
+        clock = len(self.timeline)
+        held = [
+            r for r in self.robots if r.assigned and clock - r.assigned_at >= least and r.risk < robot.risk
+        ]
+        return min(held, key=lambda r: (r.risk, r.index), default=None)
 
     def order(self, waiting: list[FleetRobot]) -> list[FleetRobot]:
         """The waiting robots in the order free operators go to them."""

@@ -23,7 +23,8 @@ class OperatorEvent:
     ``reason`` for a takeover: ``no_progress``, ``stalled``, ``overreach``, ``divergence``,
     ``dropped``, ``bad_grasp`` (trouble that lasted the reaction time) or ``time_short`` (too little
     time left for anything but finishing now, taken at once); for a hand-back: ``cleared`` (the
-    bottleneck's milestone held for the stable time); for a recovery: ``jammed`` (the expert itself
+    bottleneck's milestone held for the stable time) or ``preempted`` (a fleet's allocator sent the
+    operator to a riskier robot); for a recovery: ``jammed`` (the expert itself
     made no progress and the arm hardly moved), ``no_progress`` (it made none for much longer,
     however it moved) or ``outstretched`` (the arm is nearly straight, where it jams); for a keep:
     ``time_short`` (the bottleneck was cleared, but too little time is left to hand back). ``hold``

@@ -76,6 +76,8 @@ TIME_SHORT = "time_short"
 FINAL_BOTTLENECK = "final_bottleneck"
 REPEAT_FAILURE = "repeat_failure"
 DROPPED = "dropped"
+# A hand-back the operator did not choose: a fleet's allocator sent it to a riskier robot.
+PREEMPTED = "preempted"
 
 
 @TeleoperatorConfig.register_subclass("simulated")
@@ -433,13 +435,24 @@ class SimulatedOperator(GatedTeleoperator):
             watch.hold = TIME_SHORT
             self._log(KEEP, TIME_SHORT, stage, hold=TIME_SHORT)
             return
-        watch.active = False
+        self._hand_back(stage, "cleared")
+
+    def _hand_back(self, stage: int, reason: str) -> None:
+        watch = self.watch
+        watch.active, watch.hold = False, None
         watch.trouble_since = watch.clean_since = watch.cleared_since = None
         watch.handbacks.append(watch.frame)
         watch.improved_at = watch.stage_since = watch.frame
         watch.best_progress = self.expert.progress(self.env)
         watch.peak_stage = stage
-        self._log(HANDBACK, "cleared", stage)
+        self._log(HANDBACK, reason, stage)
+
+    def release(self) -> None:
+        """A fleet's allocator takes this robot's operator away for a riskier robot (pre-emption):
+        control, if the operator has it, goes back to the robot at once."""
+        if self.watch.active:
+            self._hand_back(self.watch.stage, PREEMPTED)
+        self._assigned = False
 
     def _log(
         self, kind: str, reason: str, stage: int, bottleneck: int | None = None, hold: str | None = None
