@@ -350,3 +350,26 @@ def test_with_pre_emption_an_operator_leaves_for_a_riskier_robot_after_the_minim
     reasons = [e["reason"] for a in log for e in a["operator"]["events"] if e["kind"] == "handback"]
     driven_lost = [1 for t, lost, _ in moves if states[t - 1, lost] == RobotState.DRIVEN]
     assert reasons.count("preempted") >= len(driven_lost)
+
+
+def test_a_failed_robot_waits_for_an_operator_to_reset_it_before_its_next_attempt(
+    tmp_path,
+    weak_policy,  # noqa: F811
+    capsys,
+):
+    """Nobody is ever called (the predictor never fires), so every attempt of the weak policy fails
+    alone and needs a hard reset of 20 frames by the one operator, one robot at a time."""
+    silent, timeline = constant_risk(tmp_path / "silent", -10.0), tmp_path / "timeline.json"
+    summary = deploy(capsys, tmp_path / "fleet", weak_policy, silent, 4, "--fleet.robots=2",
+                     "--fleet.reset_frames=20", f"--fleet.timeline={timeline}")  # fmt: skip
+    metrics = summary["fleet"]
+    states = np.array(json.loads(timeline.read_text())["frames"])
+    log = outcomes(tmp_path / "fleet")
+    assert not any(e["success"] for e in log) and metrics["hard_resets"] >= len(log) - 1
+    resetting = states == RobotState.RESETTING
+    assert resetting.sum() == metrics["reset_frames"] > 0 and resetting.sum(axis=1).max() == 1
+    for robot in range(2):  # its attempts, its resets and its waits for a reset do not overlap
+        frames = sum(e["frames"] for e in log if e["robot"] == robot)
+        waits = (states[:, robot] == RobotState.WAITING).sum()
+        assert frames + resetting[:, robot].sum() + waits <= len(states)
+    assert metrics["operators_busy"] == pytest.approx(metrics["reset_frames"] / len(states))

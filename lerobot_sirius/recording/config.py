@@ -105,6 +105,9 @@ class FleetConfig:
     # Write each frame's state of every robot (alone, waiting, watched, driven) to this JSON file.
     timeline: Path | None = None
     allocator: str = Allocator.RISK.value
+    # Hard resets: a robot whose attempt failed needs an operator for this many frames before its next
+    # attempt (0: it resets itself, as a simulated reset takes no time).
+    reset_frames: int = 0
     # Pre-emption: an operator who has had a robot for at least this many frames goes to a riskier
     # robot that waits (None: an operator stays until its robot no longer wants one).
     min_intervention_frames: int | None = None
@@ -116,6 +119,8 @@ class FleetConfig:
         if self.robots < 1:
             raise SiriusDataError(f"--fleet.robots={self.robots} must be at least 1")
         check_choice(self.allocator, list(Allocator), "--fleet.allocator")
+        if self.reset_frames < 0:
+            raise SiriusDataError(f"--fleet.reset_frames={self.reset_frames} must be >= 0")
         if self.min_intervention_frames is not None and self.allocator != Allocator.RISK:
             raise SiriusDataError(
                 "--fleet.min_intervention_frames pre-empts for a riskier robot: use --fleet.allocator=risk"

@@ -49,6 +49,7 @@ class RobotState(IntEnum):
     WAITING = 1  # wants an operator, none is free
     WATCHED = 2  # an operator watches
     DRIVEN = 3  # the operator is in control
+    RESETTING = 4  # an operator resets it after a failed attempt (``--fleet.reset_frames``)
 
 
 @dataclass
@@ -64,6 +65,7 @@ class FleetRobot:
     waited: int = 0  # frames of the current attempt spent waiting for an operator
     asking_since: int | None = None  # clock frame since which it has wanted an operator
     assigned_at: int = 0  # clock frame at which its operator came
+    reset_left: int = 0  # frames of a hard reset still to do (it waits for an operator until done)
 
     @property
     def operator(self) -> SimulatedOperator:
@@ -157,6 +159,7 @@ class Fleet:
 
     def __post_init__(self) -> None:
         self.rng = np.random.default_rng(self.cfg.seed)
+        self.hard_resets = self.reset_frames = 0
         for robot in self.robots:
             self.start(robot)
 
@@ -180,20 +183,29 @@ class Fleet:
             outcome: EpisodeOutcome = done.value
             outcome.robot, outcome.waited_frames = robot.index, robot.waited
             self.finished[robot.attempt] = AttemptResult(outcome, robot.buffer.frames)
-            self.start(robot)
+            failed = not outcome.success and outcome.reason in SAVED_REASONS
+            if failed and self.cfg.fleet.reset_frames:
+                robot.reset_left, robot.frames, robot.asking_since = self.cfg.fleet.reset_frames, None, None
+                self.hard_resets += 1
+            else:
+                self.start(robot)
+
+    def wants(self, robot: FleetRobot) -> bool:
+        """Whether ``robot`` wants an operator: for a hard reset, or because its operator would look."""
+        return robot.reset_left > 0 or robot.operator.wants_attention
 
     def allocate(self) -> None:
         """Release the operators nobody wants any more, then hand the free ones out in the order of
         ``--fleet.allocator``."""
         for robot in self.robots:
-            wants = robot.operator.wants_attention
+            wants = self.wants(robot)
             robot.assigned = robot.assigned and wants
             if not wants:
                 robot.asking_since = None
             elif robot.asking_since is None:
                 robot.asking_since = len(self.timeline)
         free = self.operators - sum(r.assigned for r in self.robots)
-        queue = self.order([r for r in self.robots if r.operator.wants_attention and not r.assigned])
+        queue = self.order([r for r in self.robots if self.wants(r) and not r.assigned])
         for robot in queue[:free]:
             self.give(robot)
         for robot in queue[free:]:
@@ -203,8 +215,9 @@ class Fleet:
                 victim.assigned = False
                 self.give(robot)
         for robot in self.robots:
-            robot.operator.assign(robot.assigned)
-            robot.waited += robot.operator.wants_attention and not robot.assigned
+            if robot.reset_left == 0:
+                robot.operator.assign(robot.assigned)
+                robot.waited += robot.operator.wants_attention and not robot.assigned
 
     def give(self, robot: FleetRobot) -> None:
         robot.assigned, robot.assigned_at = True, len(self.timeline)
@@ -212,24 +225,28 @@ class Fleet:
     def preemptable(self, robot: FleetRobot) -> FleetRobot | None:
         """The least risky robot whose operator has stayed ``--fleet.min_intervention_frames`` and which
         is less risky than ``robot`` (None: no pre-emption, or nobody to take the operator from)."""
-        least = self.cfg.fleet.min_intervention_frames
-        if least is None:
+        least, clock = self.cfg.fleet.min_intervention_frames, len(self.timeline)
+        if least is None or robot.reset_left:
             return None
-        clock = len(self.timeline)
-        held = [
-            r for r in self.robots if r.assigned and clock - r.assigned_at >= least and r.risk < robot.risk
-        ]
-        return min(held, key=lambda r: (r.risk, r.index), default=None)
+        held = [r for r in self.robots if r.assigned and not r.reset_left and clock - r.assigned_at >= least]
+        return min((r for r in held if r.risk < robot.risk), key=lambda r: (r.risk, r.index), default=None)
 
     def order(self, waiting: list[FleetRobot]) -> list[FleetRobot]:
-        """The waiting robots in the order free operators go to them."""
+        """The waiting robots in the order free operators go to them: robots stopped for a hard reset
+        first (lowest robot number first), then the others by ``--fleet.allocator``."""
+        resets = [r for r in waiting if r.reset_left]
+        others = [r for r in waiting if not r.reset_left]
         if self.cfg.fleet.allocator == Allocator.FIFO:
-            return sorted(waiting, key=lambda r: (r.asking_since, r.index))
-        if self.cfg.fleet.allocator == Allocator.RANDOM:
-            return [waiting[i] for i in self.rng.permutation(len(waiting))]
-        return sorted(waiting, key=lambda r: (-r.risk, r.index))
+            others = sorted(others, key=lambda r: (r.asking_since, r.index))
+        elif self.cfg.fleet.allocator == Allocator.RANDOM:
+            others = [others[i] for i in self.rng.permutation(len(others))]
+        else:
+            others = sorted(others, key=lambda r: (-r.risk, r.index))
+        return resets + others
 
     def state(self, robot: FleetRobot) -> RobotState:
+        if robot.reset_left:
+            return RobotState.RESETTING if robot.assigned else RobotState.WAITING
         if robot.operator.watch.active:
             return RobotState.DRIVEN
         if robot.assigned:
@@ -241,7 +258,13 @@ class Fleet:
         self.allocate()
         self.timeline.append([int(self.state(r)) for r in self.robots])
         for robot in self.robots:
-            self.advance(robot)
+            if not robot.reset_left:
+                self.advance(robot)
+            elif robot.assigned:
+                robot.reset_left -= 1
+                self.reset_frames += 1
+                if not robot.reset_left:
+                    self.start(robot)
 
     def take(self, s: Session) -> EpisodeOutcome:
         """Attempt ``s.attempts`` with its frames in the writer's buffer; an interrupt while stepping."""
@@ -268,11 +291,12 @@ class Fleet:
         earlier one the clock cut (they are not saved: attempts are saved in order)."""
         metrics = fleet_metrics(self.taken, len(self.robots), self.operators)
         clock = len(self.timeline)
-        busy = metrics["attended_frames"] / (self.operators * clock) if clock else None
+        busy = (metrics["attended_frames"] + self.reset_frames) / (self.operators * clock) if clock else None
         ended = [r.outcome for r in self.finished.values() if r.outcome.reason in SAVED_REASONS]
         throughput = metrics["successes"] + sum(o.success for o in ended)
         return {**metrics, "clock_frames": clock, "horizon_frames": self.cfg.fleet.horizon_frames,
-                "operators_busy": busy, "throughput": throughput}  # fmt: skip
+                "operators_busy": busy, "throughput": throughput, "hard_resets": self.hard_resets,
+                "reset_frames": self.reset_frames}  # fmt: skip
 
     def write_timeline(self, path: Path) -> None:
         """The per-frame states of every robot, as JSON (``--fleet.timeline``; codes: ``RobotState``)."""
