@@ -83,10 +83,9 @@ def episode_rows(episodes: EpisodeTable, layout: TimelineLayout) -> dict[int, in
 
 
 def row_scale(episodes: EpisodeTable, layout: TimelineLayout) -> float:
-    """Height of one row in frame units, so that every row and the round names fill ``layout.aspect``."""
-    frames = float(episodes.length.max()) if len(episodes) else 1.0
-    rows = float(max(episode_rows(episodes, layout).values(), default=0) + 1)
-    return frames * (1.0 + layout.label_margin) / layout.aspect / rows
+    """Height of one row in frame units, so that every row fills the height of ``timeline_extent``."""
+    _, (bottom, top) = timeline_extent(episodes, layout)
+    return (top - bottom) / (max(episode_rows(episodes, layout).values(), default=0) + 1)
 
 
 def timeline_extent(
