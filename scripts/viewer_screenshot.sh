@@ -4,10 +4,19 @@
 #
 #   bash scripts/viewer_screenshot.sh outputs/rounds/quickstart/rounds.rrd docs/viewer.png
 #
-# Needs Xvfb and ImageMagick (Debian: apt-get install xvfb imagemagick) and rerun-sdk's viewer; the
-# viewer draws with its software rasterizer when there is no GPU. It runs with an empty state folder,
-# so a layout saved by an earlier viewer session cannot stand in for the recording's default one.
+# Not part of the set-up or the tests: it needs a virtual X display, ImageMagick and a software Vulkan
+# driver for the viewer on a machine without a GPU (Debian: apt-get install xvfb imagemagick
+# mesa-vulkan-drivers), and rerun-sdk's viewer from the project's environment. It runs with an empty
+# state folder, so a layout saved by an earlier viewer session cannot stand in for the recording's
+# default one.
 set -euo pipefail
+for tool in Xvfb import convert rerun; do
+  command -v "$tool" >/dev/null || {
+    echo "viewer_screenshot.sh: $tool not found; apt-get install xvfb imagemagick mesa-vulkan-drivers," \
+      "and activate the project's environment for rerun" >&2
+    exit 1
+  }
+done
 rrd=${1:?usage: viewer_screenshot.sh RECORDING.rrd OUT.png [WIDTHxHEIGHT] [SECONDS]}
 out=${2:?usage: viewer_screenshot.sh RECORDING.rrd OUT.png [WIDTHxHEIGHT] [SECONDS]}
 size=${3:-1600x1000}
