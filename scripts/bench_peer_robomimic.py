@@ -195,11 +195,11 @@ def pooled(results: dict, impl: str, budget: int, seeds: list[int]) -> dict[tupl
 
 def summarise(results: dict, args: argparse.Namespace) -> dict:
     """Per budget: each implementation's success over the seeds it has, and ours minus each robomimic."""
-    seeds = [s for s in args.seeds if all(Unit(i, s).name in results for i in IMPLEMENTATIONS)]
+    seeds = [s for s in args.seeds if all(Unit(i, s).name in results for i in args.impls)]
     summary = {"seeds_complete": seeds, "budgets": {}}
-    for budget in args.budgets:
+    for previous, budget in zip([None, *args.budgets], args.budgets):
         row: dict = {}
-        for impl in IMPLEMENTATIONS:
+        for impl in args.impls:
             per_seed = [results[Unit(impl, s).name]["points"][str(budget)]["success"] for s in seeds]
             outcomes = pooled(results, impl, budget, seeds) if seeds else {}
             wins = sum(outcomes.values())
@@ -209,8 +209,12 @@ def summarise(results: dict, args: argparse.Namespace) -> dict:
                 "pooled_ci95": list(wilson_interval(wins, len(outcomes))) if outcomes else None,
                 "over_seeds": t_interval(per_seed).as_dict(),
             }
+            if seeds and previous is not None:
+                row[impl]["minus_previous_budget"] = paired_difference(
+                    outcomes, pooled(results, impl, previous, seeds)
+                ).as_dict()
         for peer in (RM_DEFAULT, RM_OURS):
-            if seeds:
+            if seeds and OURS in args.impls and peer in args.impls:
                 diff = paired_difference(
                     pooled(results, OURS, budget, seeds), pooled(results, peer, budget, seeds)
                 )
@@ -241,9 +245,9 @@ def print_tables(results: dict, summary: dict, args: argparse.Namespace) -> None
         text = [
             ("-" if d is None else f"{d['mean']:+.2f} [{d['low']:+.2f}, {d['high']:+.2f}]") for d in diffs
         ]
-        rows.append([int(budget) // 1000, *(row[i]["pooled"] for i in IMPLEMENTATIONS), *text])
+        rows.append([int(budget) // 1000, *(row[i]["pooled"] for i in args.impls), *text])
     print(f"\nseeds complete: {summary['seeds_complete']}, {args.trials} trials each")
-    print(format_table(["k windows", *IMPLEMENTATIONS, "ours - rm default", "ours - rm ours"], rows, 2))
+    print(format_table(["k windows", *args.impls, "ours - rm default", "ours - rm ours"], rows, 2))
 
 
 def main() -> None:
@@ -251,6 +255,9 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("outputs/bench/peer_robomimic"))
     parser.add_argument("--budgets", type=int, nargs="+", default=[512_000, 1_024_000])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    parser.add_argument(
+        "--impls", nargs="+", choices=IMPLEMENTATIONS, default=list(IMPLEMENTATIONS), help="which runs to train"
+    )
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--trial_seed", type=int, default=500_000)
     parser.add_argument("--workers", type=int, default=2)
@@ -277,7 +284,7 @@ def main() -> None:
     if not hdf5.exists():
         args.out.mkdir(parents=True, exist_ok=True)
         export_robomimic(demos, hdf5)
-    units = [Unit(impl, seed) for seed in args.seeds for impl in IMPLEMENTATIONS]
+    units = [Unit(impl, seed) for seed in args.seeds for impl in args.impls]
     results = {}
     for unit in tqdm(units, desc="peer runs", unit="run"):
         trained = train_unit(unit, args, quick, demos, hdf5)
