@@ -17,7 +17,7 @@ import math
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from enum import StrEnum
 from pathlib import Path
 from typing import Any, Protocol
@@ -31,6 +31,7 @@ from lerobot_sirius.executor import Executor, Exit, Resources
 from lerobot_sirius.executor.local import LocalExecutor
 from lerobot_sirius.executor.ray_engine import RayExecutor
 from lerobot_sirius.experts.style import ExpertStyleConfig
+from lerobot_sirius.policy_files import PolicyFiles, pack_policy
 from lerobot_sirius.policy_loading import check_policy_path
 from lerobot_sirius.ray_session import RayConfig, ray_session
 from lerobot_sirius.references import PolicyRef
@@ -202,9 +203,14 @@ def run_episode(seed: int) -> EpisodeResult:
 
 
 class EpisodeWorker:
-    """An executor actor holding one evaluation worker (its own process, environment and actor)."""
+    """An executor actor holding one evaluation worker (its own process, environment and actor); with
+    ``shipped``, the policy's files come with it instead of being read at ``policy.path``."""
 
-    def __init__(self, env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs):
+    def __init__(
+        self, env_cfg: RobosuiteEnvConfig, policy: EvalPolicyArgs, shipped: PolicyFiles | None = None
+    ):
+        if shipped is not None:
+            policy = replace(policy, path=shipped.unpack())
         _init_worker(env_cfg, policy)
 
     def run(self, seed: int) -> EpisodeResult:
@@ -217,17 +223,22 @@ def actor_resources(policy: EvalPolicyArgs) -> Resources:
 
 
 def executor_episodes(
-    executor: Executor, cfg: EvalCommandConfig, seeds: list[int], workers: int, bar: tqdm
+    executor: Executor,
+    cfg: EvalCommandConfig,
+    seeds: list[int],
+    workers: int,
+    bar: tqdm,
+    shipped: Any = None,
 ) -> tuple[list[EpisodeResult], int]:
     """The episodes of ``seeds`` on ``workers`` actors of ``executor``, each handed the next seed as soon
     as it is free, and how many were run again because their worker was lost. An actor lost mid-episode is
     replaced and its seed run again, up to ``--eval.lost_worker_retries`` times per seed; a failed episode
-    or a stopped actor stops them all."""
+    or a stopped actor stops them all. ``shipped`` (the policy's files, or Ray's reference to them) goes to
+    every actor."""
 
     def start() -> Any:
-        return executor.actor(
-            EpisodeWorker, (cfg.env, cfg.policy), actor_resources(cfg.policy), "eval worker"
-        )
+        args = (cfg.env, cfg.policy, shipped)
+        return executor.actor(EpisodeWorker, args, actor_resources(cfg.policy), "eval worker")
 
     queue, idle, running = list(seeds), [start() for _ in range(workers)], {}
     results, lost = [], Counter()
@@ -302,7 +313,10 @@ def run_eval(cfg: EvalCommandConfig, progress: bool = True) -> dict:
     if cfg.eval.backend == Backend.RAY:
         with ray_session(cfg.ray, "--eval.backend=ray") as ray, tqdm(**bar) as shown:
             workers = max(1, min(workers, int(ray.cluster_resources().get("CPU", 1))))  # every actor starts
-            results, reruns = executor_episodes(RayExecutor(ray, cfg.ray), cfg, seeds, workers, shown)
+            # Through the object store: an actor's node need not see --policy.path.
+            shipped = None if cfg.policy.path is None else ray.put(pack_policy(Path(cfg.policy.path)))
+            executor = RayExecutor(ray, cfg.ray)
+            results, reruns = executor_episodes(executor, cfg, seeds, workers, shown, shipped)
     elif workers == 1:  # in this process: no worker start-up cost
         with local_worker(cfg.env, cfg.policy) as episode:
             results, reruns = list(tqdm(map(episode, seeds), **bar)), 0

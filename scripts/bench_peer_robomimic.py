@@ -197,7 +197,7 @@ def summarise(results: dict, args: argparse.Namespace) -> dict:
     """Per budget: each implementation's success over the seeds it has, and ours minus each robomimic."""
     seeds = [s for s in args.seeds if all(Unit(i, s).name in results for i in args.impls)]
     summary = {"seeds_complete": seeds, "budgets": {}}
-    for previous, budget in zip([None, *args.budgets], args.budgets):
+    for previous, budget in zip([None, *args.budgets[:-1]], args.budgets, strict=True):
         row: dict = {}
         for impl in args.impls:
             per_seed = [results[Unit(impl, s).name]["points"][str(budget)]["success"] for s in seeds]
@@ -256,7 +256,11 @@ def main() -> None:
     parser.add_argument("--budgets", type=int, nargs="+", default=[512_000, 1_024_000])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     parser.add_argument(
-        "--impls", nargs="+", choices=IMPLEMENTATIONS, default=list(IMPLEMENTATIONS), help="which runs to train"
+        "--impls",
+        nargs="+",
+        choices=IMPLEMENTATIONS,
+        default=list(IMPLEMENTATIONS),
+        help="which runs to train",
     )
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--trial_seed", type=int, default=500_000)

@@ -61,9 +61,9 @@ class Repo:
 
 
 class HubError(Exception):
-    def __init__(self, status: HTTPStatus, message: str, code: str | None = None):
+    def __init__(self, status: HTTPStatus, message: str, code: str | None = None, extra: dict | None = None):
         super().__init__(message)
-        self.status, self.message, self.code = status, message, code
+        self.status, self.message, self.code, self.extra = status, message, code, extra or {}
 
 
 class HubState:
@@ -114,7 +114,7 @@ class HubHandler(BaseHTTPRequestHandler):
             with self.server.state.lock:
                 status, payload, headers = self._route(body)
         except HubError as err:
-            status, payload = err.status, json.dumps({"error": err.message}).encode()
+            status, payload = err.status, json.dumps({"error": err.message, **err.extra}).encode()
             headers = {"Content-Type": "application/json", **({"X-Error-Code": err.code} if err.code else {})}
             headers["X-Error-Message"] = err.message
         self.send_response(status)
@@ -163,8 +163,12 @@ class HubHandler(BaseHTTPRequestHandler):
         repo_id = f"{request.get('organization') or USER}/{request['name']}"
         key = (repo_type, repo_id)
         state = self.server.state
-        if key in state.repos:
-            raise HubError(HTTPStatus.CONFLICT, "You already created this repo")
+        if key in state.repos:  # the Hub names the existing repo, which create_repo(exist_ok=True) returns
+            raise HubError(
+                HTTPStatus.CONFLICT,
+                "You already created this repo",
+                extra={"url": self._url(state.repos[key])},
+            )
         repo = Repo(repo_type, repo_id, bool(request.get("private")))
         repo.commit("main", {".gitattributes": b""}, "initial commit")
         state.repos[key] = repo

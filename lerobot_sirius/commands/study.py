@@ -35,6 +35,7 @@ from lerobot_sirius.study.partial import partial_store, restore_partial, save_pa
 from lerobot_sirius.study.plan import Stage, build_plan
 from lerobot_sirius.study.provenance import commit, config_identity
 from lerobot_sirius.study.report import sensitivity, write_report
+from lerobot_sirius.study.storage import check_storage
 
 CONFIG_PATH_FLAG = "--config_path="
 
@@ -53,6 +54,10 @@ def parse_args(argv: list[str]) -> StudyConfig:
     cfg.output_dir = Path(cfg.output_dir).resolve()
     if cfg.archive is not None:
         cfg.archive = Path(cfg.archive).resolve()
+    if cfg.storage is not None:
+        if "://" not in cfg.storage:  # a directory: absolute, since the stages run in other folders
+            cfg.storage = str(Path(cfg.storage).resolve())
+        check_storage(cfg.storage)
     return cfg
 
 
@@ -79,6 +84,8 @@ def banner(
         f"lerobot-sirius study: {part} on {cfg.base.env.task}, seeds {cfg.seeds}, methods {cfg.methods}, "
         f"{cfg.base.rounds} rounds",
         f"  {len(plan)} stages, {at_once(cfg)}; output {cfg.output_dir} (rerun to resume)",
+        *([f"  stages meet through --storage={cfg.storage}: no disk shared between nodes"]
+          if cfg.storage else []),
         *([f"  {len(kept)} of them archived in {cfg.archive} (not run again)"] if kept else []),
         *([f"  data restored from the archive: {', '.join(restore)}"] if restore else []),
         *([f"  resumed from where an earlier sitting stopped: {', '.join(resume)}"] if resume else []),

@@ -174,6 +174,11 @@ class StudyConfig:
     # archive kept in a repository never commits them; the archive records the place. None:
     # ``$XDG_CACHE_HOME`` (default ~/.cache) ``/lerobot-sirius/partial/<config sha256, 16 digits>``.
     partial_store: Path | None = None
+    # Where the stages meet when their nodes share no disk (study/storage.py): a directory, an fsspec
+    # URL (file://, s3://, gs://) or hf://datasets/USER/NAME. Each stage fetches the folders it needs
+    # from it and puts its own there; the driver fetches every ended stage. None: the output folder,
+    # which every node must then see at the same path.
+    storage: str | None = None
 
     def __post_init__(self) -> None:
         for name in self.methods:

@@ -6,13 +6,15 @@ marker (``<output_dir>/stages/<name>.json``) on its own disk, so no node waits f
 appear on a shared file system; a rerun skips exactly the finished stages and an unfinished one
 resumes from its own outputs. The order is ``study/ordering.py``'s. Locally ``--jobs`` stages run at
 once; on Ray each asks for the CPUs and GPUs its config needs and Ray places it (``--jobs`` does not
-cap them); the stages meet through the output folder, which every node must see at the same path
-(docs/study.md, "On a cluster").
+cap them). The stages meet through the output folder, which every node then sees at the same path,
+or through ``--storage`` (``study/storage.py``), which needs no shared disk (docs/study.md, "On a
+cluster").
 """
 
 from __future__ import annotations
 
 import copy
+import json
 import os
 import sys
 import time
@@ -29,6 +31,7 @@ from lerobot_sirius.study.config import StudyConfig
 from lerobot_sirius.study.jobs import run_stage
 from lerobot_sirius.study.plan import Stage, StudyLayout
 from lerobot_sirius.study.provenance import commit, machine
+from lerobot_sirius.study.storage import StageStorage, fetch_inputs, node_config, put_inputs, stages_by_name
 
 
 @dataclass
@@ -41,16 +44,29 @@ class StageReport:
 
 
 def run_logged(cfg: StudyConfig, stage: Stage) -> StageReport:
-    """Run one stage in this (worker) process with its output in its log."""
+    """Run one stage in this (worker) process with its output in its log; with ``--storage``, in this
+    node's working copy, its inputs fetched first and its folder and log put there after, however it
+    ended."""
+    cfg = node_config(cfg)
+    report = run_reporting(cfg, stage)
+    if cfg.storage is not None:
+        StageStorage(cfg.storage, cfg.output_dir).put(stage)
+    return report
+
+
+def run_reporting(cfg: StudyConfig, stage: Stage) -> StageReport:
+    """Run one stage here with its output in its log; how it ended."""
     log = StudyLayout(cfg.output_dir).log(stage.name)
     log.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND)
     os.dup2(fd, 1)
     os.dup2(fd, 2)
     setup_console(False)
-    print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} {stage.describe()}", flush=True)
+    print(f"=== {time.strftime('%Y-%m-%d %H:%M:%S')} {stage.describe()} (pid {os.getpid()})", flush=True)
     start = time.perf_counter()
     try:
+        if cfg.storage is not None:
+            fetch_inputs(cfg, stage)
         info = run_stage(on_node(cfg, assigned_gpus()), stage)
     except Interrupted as stop:
         print(f"=== stopped: {stop}", flush=True)
@@ -88,6 +104,11 @@ def on_node(cfg: StudyConfig, gpu_ids: list) -> StudyConfig:
     return cfg
 
 
+def moved(info: dict, recorded: str, cfg: StudyConfig) -> dict:
+    """A marker's paths under the node's working copy ``recorded``, as they are in the output folder."""
+    return json.loads(json.dumps(info).replace(recorded, str(cfg.output_dir)))
+
+
 class StageLauncher:
     """Stages as calls on ``executor``, ``capacity`` at a time (None: as many as its resources hold)."""
 
@@ -96,8 +117,11 @@ class StageLauncher:
         self.executor = executor
         self.capacity = capacity
         self.running: dict[Handle, Stage] = {}
+        self.storage = None if cfg.storage is None else StageStorage(cfg.storage, cfg.output_dir)
 
     def start(self, stage: Stage) -> None:
+        if self.storage is not None:
+            put_inputs(self.storage, stage, stages_by_name(self.cfg))
         resources = stage_resources(self.cfg, stage)
         self.running[self.executor.submit(run_logged, (self.cfg, stage), resources, stage.name)] = stage
 
@@ -107,6 +131,7 @@ class StageLauncher:
         ended = []
         for handle, outcome in self.executor.wait(list(self.running)):
             stage = self.running.pop(handle)
+            manifest = None if self.storage is None else self.storage.fetch(stage)
             if outcome.exit is not Exit.FINISHED:
                 with StudyLayout(self.cfg.output_dir).log(stage.name).open("a") as log:
                     log.write(f"=== {outcome.exit}: {outcome.error or outcome.signal}\n")
@@ -114,7 +139,8 @@ class StageLauncher:
                 continue
             report: StageReport = outcome.value
             if report.info is not None:
-                RunLayout(self.cfg.output_dir).finish(stage.name, report.info, [])
+                info = report.info if manifest is None else moved(report.info, manifest["root"], self.cfg)
+                RunLayout(self.cfg.output_dir).finish(stage.name, info, [])
             ended.append((stage, report.code))
         return ended
 

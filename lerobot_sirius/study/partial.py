@@ -81,12 +81,6 @@ def find_snapshot(cfg: StudyConfig, digest: str, name: str, entry: dict) -> Path
     return next((p for p in snapshot_places(cfg, digest, name, entry) if p.is_dir()), None)
 
 
-def stage_folder(cfg: StudyConfig, stage: Stage) -> Path:
-    """Where a stage keeps its outputs: a rounds run, or an ablation variant's folder."""
-    study = StudyLayout(cfg.output_dir)
-    return study.variant(stage.name) if stage.kind is Kind.VARIANT else study.run(stage.name)
-
-
 def _steps(policy_run: Path) -> list[Path]:
     checkpoints = policy_run / CHECKPOINTS_DIR
     return sorted(p for p in checkpoints.iterdir() if p.name.isdigit()) if checkpoints.is_dir() else []
@@ -190,7 +184,7 @@ def save_partial(cfg: StudyConfig, digest: str, commit: str | None) -> list[str]
     partial = index.setdefault("partial", {})
     markers, saved, store = RunLayout(cfg.output_dir), [], partial_store(cfg, digest)
     for stage in build_plan(dataclasses.replace(cfg, only=None)):
-        target, folder = store / stage.name, stage_folder(cfg, stage)
+        target, folder = store / stage.name, StudyLayout(cfg.output_dir).folder(stage)
         if stage.name in index["stages"]:
             if stage.name in partial:
                 for place in snapshot_places(cfg, digest, stage.name, partial.pop(stage.name)):
@@ -223,7 +217,9 @@ def to_resume(cfg: StudyConfig, digest: str, todo: list[Stage]) -> tuple[list[st
     if cfg.archive is None:
         return [], []
     partial = read_index(cfg.archive, digest).get("partial", {})
-    recorded = [s.name for s in todo if s.name in partial and not stage_folder(cfg, s).exists()]
+    recorded = [
+        s.name for s in todo if s.name in partial and not StudyLayout(cfg.output_dir).folder(s).exists()
+    ]
     held = [name for name in recorded if find_snapshot(cfg, digest, name, partial[name]) is not None]
     return held, [name for name in recorded if name not in held]
 
@@ -237,7 +233,7 @@ def restore_partial(cfg: StudyConfig, digest: str, names: list[str]) -> None:
     partial = read_index(cfg.archive, digest)["partial"]
     stages = {stage.name: stage for stage in build_plan(dataclasses.replace(cfg, only=None))}
     for name in names:
-        folder, onto = stage_folder(cfg, stages[name]), partial[name].get("onto")
+        folder, onto = StudyLayout(cfg.output_dir).folder(stages[name]), partial[name].get("onto")
         warm_start = None if onto is None else StudyLayout(cfg.output_dir).run(onto)
         snapshot = find_snapshot(cfg, digest, name, partial[name])
         if warm_start is not None and not warm_start.is_dir():

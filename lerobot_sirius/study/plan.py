@@ -62,6 +62,10 @@ class StudyLayout:
     def variant(self, name: str) -> Path:
         return self.root / "variants" / name
 
+    def folder(self, stage: Stage) -> Path:
+        """Where a stage keeps its outputs: a rounds run, or an ablation variant's folder."""
+        return self.variant(stage.name) if stage.kind is Kind.VARIANT else self.run(stage.name)
+
     def log(self, name: str) -> Path:
         return self.root / "logs" / f"{name}.log"
 

@@ -26,7 +26,8 @@ from lerobot_sirius.teleop.simulated import SimulatedOperatorConfig
 # Settings that change how or where a study runs, not what it computes: left out of the config's
 # hash (``base.pace`` only feeds the banner's run-time estimate).
 RUN_CONTROLS = (
-    "jobs", "launcher", "ray", "only", "dry_run", "report_only", "archive", "partial_store", "output_dir",
+    "jobs", "launcher", "ray", "only", "dry_run", "report_only", "archive", "partial_store", "storage",
+    "output_dir",
     "base.output_dir", "base.pace", "base.deployment.workers",
 )  # fmt: skip
 
