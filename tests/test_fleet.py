@@ -86,6 +86,15 @@ def test_rohe_is_successes_per_frame_of_human_time_scaled_by_operators_per_robot
     assert metrics["team_success_rate"] == pytest.approx(2 / 3) and metrics["attention"] == pytest.approx(
         99 / 270
     )
+    # Driven on 49 of 270 robot frames: one operator can drive at most 270 / 49 = 5.5 robots; 2 is within.
+    assert metrics["capacity"] == pytest.approx(
+        {
+            "robots_per_operator": 2.0,
+            "robots_per_operator_bound": 270 / 49,
+            "watched_robots_per_operator_bound": 270 / 99,
+            "within_bound": True,
+        }
+    )
 
 
 def test_with_an_operator_per_robot_the_fleet_records_what_one_robot_does(tmp_path, weak_policy, capsys):  # noqa: F811
@@ -373,3 +382,8 @@ def test_a_failed_robot_waits_for_an_operator_to_reset_it_before_its_next_attemp
         waits = (states[:, robot] == RobotState.WAITING).sum()
         assert frames + resetting[:, robot].sum() + waits <= len(states)
     assert metrics["operators_busy"] == pytest.approx(metrics["reset_frames"] / len(states))
+    # Idle: stopped for a reset, waiting for the operator or being reset.
+    stopped = resetting.sum() + sum((states[:, r] == RobotState.WAITING).sum() for r in range(2))
+    assert metrics["idle_robot_frames"] == stopped and metrics["idle_share"] == pytest.approx(
+        stopped / states.size
+    )

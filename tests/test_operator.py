@@ -124,6 +124,27 @@ def test_one_clean_frame_does_not_restart_the_reaction(lift):
     assert scripted_trouble(op, trouble) == 11 + 15  # five clean frames end the spell
 
 
+@pytest.mark.parametrize(("judging", "after"), [(True, 0), (False, 15)])
+def test_a_waiting_robot_judged_meanwhile_is_taken_over_as_soon_as_its_operator_comes(lift, judging, after):
+    """Twenty frames of trouble while no operator is free, then one comes: judged while it waited, the
+    spell began at frame 0 and has lasted the 15 reaction frames, so it takes over at once; blind, it
+    starts judging only when it comes and takes over 15 frames later."""
+    op = operator(lift, reaction_frames=15)
+    lift.reset(seed=0)
+    op.reset_episode(0)
+    script = iter(["no_progress"] * 60)
+    op.trouble = lambda *args: next(script)
+    op.assign(False, judging=judging)
+    assert not any(op.gate({}, np.zeros(7, dtype=np.float32)).active for _ in range(20))
+    op.assign(True)
+    assert scripted_frames(op, 30).index(True) == after
+    assert op.watch.trouble_since == (0 if judging else 20)
+
+
+def scripted_frames(op: SimulatedOperator, frames: int) -> list[bool]:
+    return [op.gate({}, np.zeros(7, dtype=np.float32)).active for _ in range(frames)]
+
+
 def test_stage_falls_are_debounced(lift):
     op = operator(lift, stage_debounce_frames=5)
     op.reset_episode(0)

@@ -111,6 +111,10 @@ class FleetConfig:
     # Pre-emption: an operator who has had a robot for at least this many frames goes to a riskier
     # robot that waits (None: an operator stays until its robot no longer wants one).
     min_intervention_frames: int | None = None
+    # A robot that waits for an operator keeps the operator-side judgement running on its frames (its
+    # trouble timers), so the operator who comes knows how long it has been in trouble; false: a
+    # waiting robot is unseen, and judging starts afresh when an operator comes.
+    judge_waiting: bool = False
     # Run for this many frames of the fleet's clock (Fleet-DAgger's fixed time), unless
     # --dataset.num_episodes are saved first; attempts still running then are not counted.
     horizon_frames: int | None = None

@@ -113,9 +113,26 @@ def rohe(successes: int, human_frames: int, operators: int, robots: int) -> floa
     return operators / robots * successes / (1 + human_frames)
 
 
+def capacity(total: RobotTally, robots: int, operators: int) -> dict:
+    """How many robots one operator can serve at most: one who drives a robot on a share r of its
+    frames can drive at most 1 / r robots (``robots_per_operator_bound``), and one who watches on a
+    share a can watch at most 1 / a (``watched_robots_per_operator_bound``); where N / M sits against
+    the first says whether the fleet can keep up at all."""
+    driven = total.intv_frames / total.frames if total.frames else None
+    watched = total.attended_frames / total.frames if total.frames else None
+    bound = 1 / driven if driven else None
+    return {
+        "robots_per_operator": robots / operators,
+        "robots_per_operator_bound": bound,
+        "watched_robots_per_operator_bound": 1 / watched if watched else None,
+        "within_bound": None if bound is None else robots / operators <= bound,
+    }
+
+
 def fleet_metrics(records: list[dict], robots: int, operators: int) -> dict:
     """Per robot and for the fleet: team success, attention, waiting, missed failures and ROHE, from
-    the records of the attempts that ended (saved or dropped; not re-recorded or interrupted ones).
+    the records of the attempts that ended (saved or dropped; not re-recorded or interrupted ones),
+    with the capacity bound of ``capacity``.
 
     ROHE is counted two ways: ``rohe`` over the frames an operator watched or drove (watching a
     robot that asked is effort too), and ``rohe_teleop`` over the driven (INTV) frames only, as
@@ -142,6 +159,7 @@ def fleet_metrics(records: list[dict], robots: int, operators: int) -> dict:
         **total.rates(),
         "rohe": rohe(total.successes, total.attended_frames, operators, robots),
         "rohe_teleop": rohe(total.successes, total.intv_frames, operators, robots),
+        "capacity": capacity(total, robots, operators),
         "per_robot": per_robot,
     }
 
@@ -159,7 +177,7 @@ class Fleet:
 
     def __post_init__(self) -> None:
         self.rng = np.random.default_rng(self.cfg.seed)
-        self.hard_resets = self.reset_frames = 0
+        self.hard_resets = self.reset_frames = self.idle_frames = 0
         for robot in self.robots:
             self.start(robot)
 
@@ -216,8 +234,9 @@ class Fleet:
                 self.give(robot)
         for robot in self.robots:
             if robot.reset_left == 0:
-                robot.operator.assign(robot.assigned)
-                robot.waited += robot.operator.wants_attention and not robot.assigned
+                waiting = robot.operator.wants_attention and not robot.assigned
+                robot.operator.assign(robot.assigned, judging=waiting and self.cfg.fleet.judge_waiting)
+                robot.waited += waiting
 
     def give(self, robot: FleetRobot) -> None:
         robot.assigned, robot.assigned_at = True, len(self.timeline)
@@ -258,6 +277,7 @@ class Fleet:
         self.allocate()
         self.timeline.append([int(self.state(r)) for r in self.robots])
         for robot in self.robots:
+            self.idle_frames += robot.reset_left > 0
             if not robot.reset_left:
                 self.advance(robot)
             elif robot.assigned:
@@ -286,7 +306,8 @@ class Fleet:
         return horizon is not None and len(self.timeline) >= horizon
 
     def summary(self) -> dict:
-        """``fleet_metrics`` of the attempts taken, how busy the operators were on the fleet's clock, and
+        """``fleet_metrics`` of the attempts taken, how busy the operators were on the fleet's clock, the
+        robots' idle time (frames stopped for a hard reset: waiting for an operator or being reset), and
         the throughput: successes of every attempt that ended on the clock, also those finished after an
         earlier one the clock cut (they are not saved: attempts are saved in order)."""
         metrics = fleet_metrics(self.taken, len(self.robots), self.operators)
@@ -296,7 +317,8 @@ class Fleet:
         throughput = metrics["successes"] + sum(o.success for o in ended)
         return {**metrics, "clock_frames": clock, "horizon_frames": self.cfg.fleet.horizon_frames,
                 "operators_busy": busy, "throughput": throughput, "hard_resets": self.hard_resets,
-                "reset_frames": self.reset_frames}  # fmt: skip
+                "reset_frames": self.reset_frames, "idle_robot_frames": self.idle_frames,
+                "idle_share": self.idle_frames / (len(self.robots) * clock) if clock else None}  # fmt: skip
 
     def write_timeline(self, path: Path) -> None:
         """The per-frame states of every robot, as JSON (``--fleet.timeline``; codes: ``RobotState``)."""

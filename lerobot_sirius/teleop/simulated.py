@@ -37,7 +37,8 @@ and the clock:
   robot's risk predictor (``on_help_request``), the ``attention_frames`` after its last one, and the
   frames it drives; on an unwatched frame it notices nothing, and when it looks again it judges from
   what it then sees, not from what it missed (docs/risk.md). In a fleet, an allocator decides which
-  frames it watches instead (``assign``), among those it wants to.
+  frames it watches instead (``assign``), among those it wants to, and whether the frames of a robot
+  that waits for it are still judged (its timers run, it cannot act).
 
 Stage falls (a grasp contact lost) count only once they last ``stage_debounce_frames`` frames, since
 contacts flicker. With no robot action (demonstrations) it always acts. Given the same seed, it makes
@@ -181,6 +182,7 @@ class SimulatedOperator(GatedTeleoperator):
         self._since_request: int | None = None
         self._attended = True
         self._assigned: bool | None = None
+        self._judging = False
 
     def attach(self, env: RobosuiteEnv) -> None:
         """Give the operator the environment whose privileged state it watches."""
@@ -225,10 +227,13 @@ class SimulatedOperator(GatedTeleoperator):
             return True
         return self._since_request is not None and self._since_request <= self.config.attention_frames
 
-    def assign(self, assigned: bool | None) -> None:
+    def assign(self, assigned: bool | None, judging: bool = False) -> None:
         """A fleet's allocator decides whether one of its operators watches this robot's next frames
-        (recording/fleet.py); None leaves it to ``attention``."""
-        self._assigned = assigned
+        (recording/fleet.py); None leaves it to ``attention``. ``judging``: unwatched, its judgement
+        still runs on the robot's frames (progress and trouble timers, no takeover), so a robot that
+        waits for an operator is not blind and the operator who comes knows how long it has been in
+        trouble (``--fleet.judge_waiting``)."""
+        self._assigned, self._judging = assigned, judging
 
     def _watches(self) -> bool:
         """Whether this frame is seen: as assigned in a fleet; else always, or in a request window, or
@@ -271,8 +276,13 @@ class SimulatedOperator(GatedTeleoperator):
         watch = self.watch
         stage = self._debounced_stage(self.expert.stage(self.env))
         self._attended = self._watches()
+        proposal = np.asarray(robot_action, dtype=np.float32).reshape(-1)
         if not self._attended:
-            self._look_away(stage)
+            if self._judging:
+                self._track_progress(stage)
+                self._time_trouble(stage, proposal, expert_action)
+            else:
+                self._look_away(stage)
             self._end_frame(stage)
             return OperatorCommand(active=False)
         self._track_progress(stage)
@@ -280,7 +290,6 @@ class SimulatedOperator(GatedTeleoperator):
             self._maybe_recover(stage)
             self._maybe_hand_back(stage)
         else:
-            proposal = np.asarray(robot_action, dtype=np.float32).reshape(-1)
             self._maybe_take_over(stage, proposal, expert_action)
         self._end_frame(stage)
         return OperatorCommand(active=watch.active, action=expert_action if watch.active else None)
@@ -335,23 +344,27 @@ class SimulatedOperator(GatedTeleoperator):
         return None
 
     def _maybe_take_over(self, stage: int, robot_action: np.ndarray, expert_action: np.ndarray) -> None:
-        watch = self.watch
         if self.time_left() <= self.clock_threshold():
             self.reason = TIME_SHORT
             self._take_over(stage, hold=TIME_SHORT)
-            return
+        elif self._time_trouble(stage, robot_action, expert_action):
+            self._take_over(stage)
+
+    def _time_trouble(self, stage: int, robot_action: np.ndarray, expert_action: np.ndarray) -> bool:
+        """Run the trouble timer on this frame: a spell starts at the first frame of trouble and ends
+        after ``clear_frames`` clean ones; whether it has lasted ``reaction_frames``."""
+        watch = self.watch
         reason = self.trouble(stage, robot_action, expert_action)
         if reason is None:
             if watch.trouble_since is not None:
                 watch.clean_since = watch.frame if watch.clean_since is None else watch.clean_since
                 if watch.frame - watch.clean_since + 1 >= self.config.clear_frames:
                     watch.trouble_since = watch.clean_since = None
-            return
+            return False
         watch.clean_since = None
         if watch.trouble_since is None:
             watch.trouble_since, self.reason = watch.frame, reason
-        if watch.frame - watch.trouble_since >= self.config.reaction_frames:
-            self._take_over(stage)
+        return watch.frame - watch.trouble_since >= self.config.reaction_frames
 
     def failed_stage(self, stage: int) -> int:
         """The stage whose bottleneck a takeover at ``stage`` for ``self.reason`` is a failure of: for a
