@@ -120,6 +120,30 @@ def test_with_an_operator_per_robot_the_fleet_records_what_one_robot_does(tmp_pa
     assert metrics["attended_frames"] == alone["attempts"]["attended_frames"]
 
 
+def test_a_robot_judged_while_it_waits_is_often_driven_from_the_frame_its_operator_comes(
+    tmp_path,
+    weak_policy,  # noqa: F811
+    capsys,
+):
+    """Three robots ask on every frame and one operator serves them, moving to a riskier robot after 5
+    frames. With --fleet.judge_waiting a
+    waiting robot's trouble timer runs, so when the operator comes to a robot whose trouble has lasted
+    the reaction frames it takes over on the frame it arrives (driven from the next); blind, it watches
+    the reaction frames first (only a time-short takeover is immediate)."""
+    risk, direct = varied_risk(tmp_path / "risk"), {}
+    for judged in (True, False):
+        timeline = tmp_path / f"timeline_{judged}.json"
+        # A longer horizon than the other tests', so the operator arrives with time to spare (not a
+        # time-short takeover), and pre-emption, so it arrives in the middle of attempts.
+        deploy(capsys, tmp_path / f"fleet_{judged}", weak_policy, risk, 4, "--fleet.robots=3",
+               "--fleet.min_intervention_frames=5", "--env.episode_length=200",
+               f"--fleet.judge_waiting={str(judged).lower()}", f"--fleet.timeline={timeline}")  # fmt: skip
+        states = np.array(json.loads(timeline.read_text())["frames"])
+        came = (states[:-2] == RobotState.WAITING) & (states[1:-1] == RobotState.WATCHED)
+        direct[judged] = int((came & (states[2:] == RobotState.DRIVEN)).sum())  # it took over on arrival
+    assert direct[True] > direct[False], direct
+
+
 def test_one_operator_watches_one_robot_at_a_time_riskiest_first(tmp_path, weak_policy, capsys):  # noqa: F811
     """Every robot asks for help on every frame: the riskiest gets the operator, the others wait
     unwatched (their failures are missed ones) until it is free again."""
