@@ -58,7 +58,7 @@ def test_on_two_nodes_the_policy_is_shipped_and_a_killed_actor_keeps_the_local_p
     driver = tmp_path / "driver"
     tiny_trained_policy(driver / "policy")
     flags = ["eval", "--policy.path=policy", "--env.task=Lift", "--env.episode_length=40",
-             "--eval.n_episodes=20", "--eval.n_workers=2", "--eval.seed=40", "--json"]  # fmt: skip
+             "--eval.n_episodes=20", "--eval.n_workers=2", "--eval.seed=40"]  # fmt: skip
     command = [sys.executable, "-m", "lerobot_sirius", *flags]
     local = subprocess.run(
         [*command, "--output=local.json"], cwd=driver, capture_output=True, env=ENV, timeout=600

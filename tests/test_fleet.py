@@ -144,6 +144,31 @@ def test_a_robot_judged_while_it_waits_is_often_driven_from_the_frame_its_operat
     assert direct[True] > direct[False], direct
 
 
+def test_the_oracle_sends_the_operator_to_robots_in_trouble_with_no_predictor_asking(
+    tmp_path,
+    weak_policy,  # noqa: F811
+    capsys,
+):
+    """The predictor never fires. Allocated by risk, nobody is ever called; the oracle judges every
+    robot on every frame as the operator would, and sends the operator to one in trouble, which it
+    then drives, while robots not in trouble go on alone."""
+    silent, states, summaries = constant_risk(tmp_path / "silent", -10.0), {}, {}
+    for allocator in ("oracle", "risk"):
+        timeline = tmp_path / f"timeline_{allocator}.json"
+        flags = ["--fleet.robots=2", f"--fleet.allocator={allocator}", "--env.episode_length=200",
+                 f"--fleet.timeline={timeline}"]  # fmt: skip
+        summaries[allocator] = deploy(capsys, tmp_path / allocator, weak_policy, silent, 3, *flags)["fleet"]
+        states[allocator] = np.array(json.loads(timeline.read_text())["frames"])
+    assert not (states["risk"] >= RobotState.WATCHED).any()
+    assert (
+        summaries["risk"]["missed_failures"] == summaries["risk"]["attempts"] - summaries["risk"]["successes"]
+    )
+    oracle = states["oracle"]
+    assert (oracle == RobotState.DRIVEN).any() and (oracle == RobotState.ALONE).any()
+    assert (oracle >= RobotState.WATCHED).sum(axis=1).max() == 1  # one operator
+    assert summaries["oracle"]["intv_frames"] > 0 and summaries["oracle"]["help_requests"] == 0
+
+
 def test_one_operator_watches_one_robot_at_a_time_riskiest_first(tmp_path, weak_policy, capsys):  # noqa: F811
     """Every robot asks for help on every frame: the riskiest gets the operator, the others wait
     unwatched (their failures are missed ones) until it is free again."""

@@ -87,12 +87,14 @@ class DisplayConfig:
 
 
 class Allocator(StrEnum):
-    """Which waiting robot a free operator goes to: the riskiest, the one that has waited longest, or
-    one drawn at random (seeded by ``--seed``)."""
+    """Which waiting robot a free operator goes to: the riskiest, the one that has waited longest, one
+    drawn at random (seeded by ``--seed``), or, for the oracle, the robot the simulated operator's own
+    judgement finds in trouble longest (every robot judged on every frame; no predictor asked)."""
 
     RISK = "risk"
     FIFO = "fifo"
     RANDOM = "random"
+    ORACLE = "oracle"
 
 
 @dataclass

@@ -208,9 +208,16 @@ class Fleet:
             else:
                 self.start(robot)
 
+    @property
+    def oracle(self) -> bool:
+        return self.cfg.fleet.allocator == Allocator.ORACLE
+
     def wants(self, robot: FleetRobot) -> bool:
-        """Whether ``robot`` wants an operator: for a hard reset, or because its operator would look."""
-        return robot.reset_left > 0 or robot.operator.wants_attention
+        """Whether ``robot`` wants an operator: for a hard reset, or because its operator would look
+        (for the oracle: because the operator's own judgement finds it in trouble, or in control)."""
+        if robot.reset_left > 0:
+            return True
+        return robot.operator.trouble_frames > 0 if self.oracle else robot.operator.wants_attention
 
     def allocate(self) -> None:
         """Release the operators nobody wants any more, then hand the free ones out in the order of
@@ -234,8 +241,9 @@ class Fleet:
                 self.give(robot)
         for robot in self.robots:
             if robot.reset_left == 0:
-                waiting = robot.operator.wants_attention and not robot.assigned
-                robot.operator.assign(robot.assigned, judging=waiting and self.cfg.fleet.judge_waiting)
+                waiting = self.wants(robot) and not robot.assigned
+                judging = self.oracle or (waiting and self.cfg.fleet.judge_waiting)
+                robot.operator.assign(robot.assigned, judging=judging)
                 robot.waited += waiting
 
     def give(self, robot: FleetRobot) -> None:
@@ -259,6 +267,8 @@ class Fleet:
             others = sorted(others, key=lambda r: (r.asking_since, r.index))
         elif self.cfg.fleet.allocator == Allocator.RANDOM:
             others = [others[i] for i in self.rng.permutation(len(others))]
+        elif self.oracle:
+            others = sorted(others, key=lambda r: (-r.operator.trouble_frames, r.index))
         else:
             others = sorted(others, key=lambda r: (-r.risk, r.index))
         return resets + others
@@ -270,7 +280,7 @@ class Fleet:
             return RobotState.DRIVEN
         if robot.assigned:
             return RobotState.WATCHED
-        return RobotState.WAITING if robot.operator.wants_attention else RobotState.ALONE
+        return RobotState.WAITING if self.wants(robot) else RobotState.ALONE
 
     def tick(self) -> None:
         """One frame of every robot."""

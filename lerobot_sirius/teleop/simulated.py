@@ -227,6 +227,16 @@ class SimulatedOperator(GatedTeleoperator):
             return True
         return self._since_request is not None and self._since_request <= self.config.attention_frames
 
+    @property
+    def trouble_frames(self) -> float:
+        """How urgently the robot needs this operator by the operator's own judgement (an oracle
+        allocator's key, recording/fleet.py): infinite when in control or short of time, else the
+        frames its trouble spell has lasted, 0 when there is none. Meaningful while judged."""
+        if self.watch.active or (self.env is not None and self.time_left() <= self.clock_threshold()):
+            return float("inf")
+        since = self.watch.trouble_since
+        return 0.0 if since is None else float(self.watch.frame - since + 1)
+
     def assign(self, assigned: bool | None, judging: bool = False) -> None:
         """A fleet's allocator decides whether one of its operators watches this robot's next frames
         (recording/fleet.py); None leaves it to ``attention``. ``judging``: unwatched, its judgement
