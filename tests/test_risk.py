@@ -12,7 +12,9 @@ from test_record import constant_risk, weak_policy  # noqa: F401  (weak_policy i
 from lerobot_sirius.cli import main
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.data.round_dataset import read_episodes
+from lerobot_sirius.errors import SiriusDataError
 from lerobot_sirius.hub import check_policy_folder
+from lerobot_sirius.risk.context import context_rows
 from lerobot_sirius.risk.frames import load_frames
 from lerobot_sirius.risk.metrics import (
     auroc,
@@ -211,3 +213,58 @@ def test_risk_train_refuses_data_without_interventions(tmp_path, capsys):
     rows = {r["horizon"]: r for r in json.loads(partly.stdout)["horizons"]}
     assert rows[2]["skipped"] is None and rows[2]["auroc"] is not None
     assert "within 10 frames" in rows[10]["skipped"] and rows[10]["auroc"] is None
+
+
+def slope_deployment(seed: int) -> Episode:
+    """A deployment whose first state entry wanders at random; what warns of the intervention is how
+    fast it climbs in the frames before it, which no single frame shows."""
+    rng = np.random.default_rng(seed)
+    start = LEAD + seed % 20
+    n = start + INTV_FRAMES + TAIL
+    steps = rng.normal(0, 0.05, n)
+    steps[start - 10 : start + 1] += 0.5  # the climb: the 10 frames before the intervention, and its first
+    states = rng.normal(0, 1, (n, STATE_DIM)).astype(np.float32)
+    states[:, 0] = rng.normal(0, 5) + np.cumsum(steps)
+    classes = [R] * start + [I] * INTV_FRAMES + [R] * TAIL
+    return Episode(classes, round=1, success=True, states=states)
+
+
+def test_a_predictor_reading_earlier_frames_sees_a_climb_one_frame_cannot(tmp_path, capsys):
+    root = write_dataset(tmp_path / "round_001", [slope_deployment(s) for s in range(24)],
+                         features=low_dim_features(state_dim=STATE_DIM))  # fmt: skip
+    reports = {}
+    for history in (1, 3):
+        out = run_inline(capsys, "risk-train", f"--dataset.roots=[{root}]", "--risk.eval_horizons=[10]",
+                         "--risk.horizon=10", f"--risk.history={history}", "--json")  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        reports[history] = json.loads(out.stdout)
+    assert (reports[1]["history"], reports[3]["history"], reports[3]["elapsed"]) == (1, 3, False)
+    assert reports[1]["split"] == reports[3]["split"]  # the same episodes, so the AUROCs compare
+    single, stacked = (reports[h]["horizons"][0]["auroc"] for h in (1, 3))
+    assert stacked > 0.9 and stacked > single + 0.2, (single, stacked)
+
+
+def test_a_deployment_scores_the_rows_a_predictor_with_history_was_trained_on(learnable, tmp_path, capsys):
+    """The rows risk-train builds for whole episodes are those a deployment builds frame by frame, so
+    the saved model scores each frame of an attempt as it was trained to."""
+    out = run_inline(capsys, "risk-train", f"--dataset.roots=[{learnable}]", f"--output_dir={tmp_path}",
+                     "--risk.eval_horizons=[20]", "--risk.history=4", "--risk.elapsed=true",
+                     "--risk.steps=50")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    model = RiskModel.from_pretrained(tmp_path / "pretrained_model")
+    assert (model.config.history, model.config.elapsed, model.config.width) == (4, True, 4 * STATE_DIM + 1)
+    frames = load_frames([learnable], ["observation.state"])
+    labels = frames.labels
+    rows = context_rows(frames.inputs, labels.episode_index, labels.frame_index, 4, True)
+    context = model.context()
+    for episode in (1, 2):  # two attempts in a row: the context starts afresh at each
+        context.reset()
+        at = np.flatnonzero(labels.episode_index == episode)
+        online = [
+            model.risk({"observation.state": frames.inputs[i]}, context, int(labels.frame_index[i]))
+            for i in at
+        ]
+        np.testing.assert_allclose(online, model.predict(rows[at]), rtol=1e-5)  # float32 batches
+    assert rows[at[0], :STATE_DIM].tolist() == rows[at[0], 3 * STATE_DIM : 4 * STATE_DIM].tolist()
+    with pytest.raises(SiriusDataError, match="reads earlier frames"):
+        model.risk({"observation.state": frames.inputs[0]})

@@ -66,6 +66,7 @@ class HelpMonitor:
         self.requesting = self.onset = False
         self.requests = 0
         self.last_risk = 0.0
+        self.context = self.model.context()
 
     def check_features(self, features: dict[str, dict]) -> None:
         """The predictor's inputs must be features the robot observes."""
@@ -78,10 +79,11 @@ class HelpMonitor:
     def reset(self) -> None:
         self.requesting = self.onset = False
         self.requests = 0
+        self.context.reset()
 
     def step(self, observation: dict, attempt: int, frame: int) -> bool:
         """Whether this frame is a request; a new request is announced on the terminal with a bell."""
-        self.last_risk = self.model.risk(observation)
+        self.last_risk = self.model.risk(observation, self.context, frame)
         fired = self.last_risk >= self.threshold
         self.onset = fired and not self.requesting
         if self.onset:

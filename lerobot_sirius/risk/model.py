@@ -18,6 +18,7 @@ from safetensors.torch import load_file, save_file
 from torch import nn
 
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.risk.context import FrameContext
 
 MODEL_TYPE = "sirius_risk"
 CONFIG_FILE = "config.json"
@@ -36,6 +37,14 @@ class RiskModelConfig:
     hidden_dims: list[int] = field(default_factory=lambda: [256, 256])
     threshold: float | None = None
     type: str = MODEL_TYPE
+    # Frames it reads, this one and those before it, and whether it reads the elapsed frames
+    # (risk/context.py); a model saved before these existed reads one frame.
+    history: int = 1
+    elapsed: bool = False
+
+    @property
+    def width(self) -> int:
+        return sum(self.dims) * self.history + int(self.elapsed)
 
 
 class RiskModel(nn.Module):
@@ -44,7 +53,7 @@ class RiskModel(nn.Module):
     def __init__(self, config: RiskModelConfig):
         super().__init__()
         self.config = config
-        width = sum(config.dims)
+        width = config.width
         self.register_buffer("mean", torch.zeros(width))
         self.register_buffer("std", torch.ones(width))
         layers: list[nn.Module] = []
@@ -68,12 +77,25 @@ class RiskModel(nn.Module):
         self.eval()
         return torch.sigmoid(self(torch.as_tensor(inputs, dtype=torch.float32))).numpy()
 
-    def risk(self, observation: dict) -> float:
-        """The probability for one frame given as ``{feature: vector}`` (the record loop's frame)."""
-        row = np.concatenate(
+    def observation_row(self, observation: dict) -> np.ndarray:
+        """The model's inputs of one frame given as ``{feature: vector}`` (the record loop's frame)."""
+        return np.concatenate(
             [np.asarray(observation[k], dtype=np.float32).reshape(-1) for k in self.config.inputs]
         )
+
+    def risk(self, observation: dict, context: FrameContext | None = None, frame: int = 0) -> float:
+        """The probability for one frame; a model that reads earlier frames or the elapsed time needs
+        the attempt's ``context`` and the frame's index in the attempt."""
+        row = self.observation_row(observation)
+        if context is not None:
+            row = context.row(row, frame)
+        elif self.config.history > 1 or self.config.elapsed:
+            raise SiriusDataError("this risk predictor reads earlier frames: score it with a FrameContext")
         return float(self.predict(row[None])[0])
+
+    def context(self) -> FrameContext:
+        """An empty context for one attempt, as this model reads it."""
+        return FrameContext(self.config.history, self.config.elapsed)
 
     def save_pretrained(self, path: str | Path) -> Path:
         path = Path(path)

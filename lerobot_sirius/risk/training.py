@@ -13,7 +13,7 @@ once, at that threshold, and never used for a choice (docs/risk.md).
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +22,7 @@ from torch import nn
 
 from lerobot_sirius.data.labels import DataClass
 from lerobot_sirius.errors import SiriusDataError
+from lerobot_sirius.risk.context import context_rows
 from lerobot_sirius.risk.frames import RiskFrames, load_frames
 from lerobot_sirius.risk.metrics import (
     auroc,
@@ -57,6 +58,10 @@ class RiskConfig:
     alarm_budget: float | None = None
     # Observation features to predict from (default: every low-dim observation feature).
     inputs: list[str] | None = None
+    # Frames the predictor reads: this one and the history - 1 before it (risk/context.py).
+    history: int = 1
+    # Also read the frames elapsed in the attempt.
+    elapsed: bool = False
     # Count DEMO frames as negatives (by default they are left out).
     demos_negative: bool = False
     # Count the last H frames of a failed episode nobody intervened in as positives (it needed help).
@@ -85,6 +90,8 @@ class RiskConfig:
             )
         if self.alarm_budget is not None and not 0 <= self.alarm_budget <= 1:
             raise SiriusDataError(f"--risk.alarm_budget={self.alarm_budget} must be in [0, 1]")
+        if self.history < 1:
+            raise SiriusDataError(f"--risk.history={self.history} must be at least 1 (this frame)")
         if not self.eval_horizons:
             raise SiriusDataError("--risk.eval_horizons must name at least one horizon")
         if min([self.horizon, *self.eval_horizons]) < 1:
@@ -209,7 +216,8 @@ def fit_horizon(
     if skipped is not None:
         return None, {**row, "auroc": None, "threshold": None, "precision": None, "recall": None,
                       "alarm_rate": None, "validation_scores": None, "skipped": skipped}  # fmt: skip
-    config = RiskModelConfig(frames.features, frames.dims, horizon, list(cfg.hidden_dims))
+    config = RiskModelConfig(frames.features, frames.dims, horizon, list(cfg.hidden_dims),
+                             history=cfg.history, elapsed=cfg.elapsed)  # fmt: skip
     model = fit(frames.inputs[train], positive[train], config, cfg)
     chosen = model.predict(frames.inputs[validation])
     threshold = choose_threshold(chosen, positive[validation], cfg)
@@ -225,9 +233,16 @@ def fit_horizon(
     return model, {**row, **metrics}
 
 
+def with_context(frames: RiskFrames, cfg: RiskConfig) -> RiskFrames:
+    """The frames' input rows with the earlier frames and elapsed time the predictor reads."""
+    labels = frames.labels
+    rows = context_rows(frames.inputs, labels.episode_index, labels.frame_index, cfg.history, cfg.elapsed)
+    return replace(frames, inputs=rows)
+
+
 def train_risk(cfg: RiskTrainConfig) -> dict:
     """Fit and report every horizon, save the ``--risk.horizon`` model; returns the report."""
-    frames = load_frames(cfg.dataset.roots, cfg.risk.inputs)
+    frames = with_context(load_frames(cfg.dataset.roots, cfg.risk.inputs), cfg.risk)
     if not (frames.labels.data_class == DataClass.INTV).any():
         raise SiriusDataError(
             f"--dataset.roots={[str(r) for r in cfg.dataset.roots]}: no INTV frames; the predictor learns "
@@ -252,6 +267,8 @@ def train_risk(cfg: RiskTrainConfig) -> dict:
     report = {
         "datasets": [str(r) for r in cfg.dataset.roots],
         "inputs": frames.features,
+        "history": cfg.risk.history,
+        "elapsed": cfg.risk.elapsed,
         "held_out_episodes": int(split.test.size),
         "validation_episodes": int(split.validation.size),
         "split_seed": cfg.risk.seed,
