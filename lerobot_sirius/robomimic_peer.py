@@ -131,7 +131,7 @@ def train_robomimic(
 
         shutil.rmtree(run)
     output_dir.mkdir(parents=True, exist_ok=True)
-    config_path = output_dir / f"{name}.json"
+    config_path = output_dir / f"{name}.robomimic_config.json"  # not <name>.json: a caller's marker may be
     config_path.write_text(json.dumps(config, indent=2))
     with log.open("w") as out:
         code = subprocess.call(
