@@ -88,3 +88,30 @@ def test_on_two_nodes_the_policy_is_shipped_and_a_killed_actor_keeps_the_local_p
     assert ray_run["episodes"] == local_run["episodes"]
     assert ray_run["reruns_after_lost_worker"] == 1
     assert not left_running(before)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
+def test_a_signal_mid_evaluation_on_ray_stops_it_with_one_line_and_leaves_nothing_of_ray(tmp_path, sig):
+    """The Ray backend under the signal rules of the local pool (tests/test_eval.py): SIGINT to the
+    command's process group as Ctrl-C sends it, SIGTERM to the command alone; it prints one line, exits
+    with the signal's code, and the Ray instance it started is gone."""
+    before, stderr = ray_daemons(), tmp_path / "stderr"
+    argv = [*EVAL[:3], "--eval.n_episodes=40", "--eval.n_workers=2", "--eval.backend=ray", "--ray.num_cpus=2"]
+    with open(stderr, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "lerobot_sirius", *argv], stdout=subprocess.DEVNULL,
+                                stderr=err, start_new_session=True, env=ENV)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 300
+        while not re.search(r" [1-9]\d*/40 ", stderr.read_text()):
+            assert proc.poll() is None and time.monotonic() < deadline, stderr.read_text()[-1500:]
+            time.sleep(0.1)
+        os.killpg(proc.pid, sig) if sig == signal.SIGINT else os.kill(proc.pid, sig)
+        code = proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    last = stderr.read_text().strip().splitlines()[-1]
+    assert code == {signal.SIGTERM: 143, signal.SIGINT: 130}[sig], stderr.read_text()[-1500:]
+    assert last == f"lerobot-sirius eval: stopped by {sig.name}; run the same command again to resume"
+    assert "Traceback" not in stderr.read_text()
+    assert not left_running(before)

@@ -85,7 +85,9 @@ def test_stages_on_other_nodes_meet_through_the_storage_and_give_one_folders_fig
     fresh = tmp_path / "node_b"
     study(driver, f"--storage={storage}", env={NODE_DIR_ENV: str(fresh)})
     assert (fresh / "study" / "runs" / "warm_start_seed_0" / FETCHED_FILE).is_file()
-    assert not (fresh / "study" / "logs" / "warm_start_seed_0.log").read_text().count("(pid ") > 1
+    assert (fresh / "study" / "logs" / "warm_start_seed_0.log").read_text().count(
+        "(pid "
+    ) == 1  # fetched, not rerun
     assert figures(driver) == figures(one_folder)
 
 
@@ -132,10 +134,9 @@ def test_on_a_two_node_ray_cluster_without_a_shared_disk_a_killed_stage_is_retri
     finally:
         cluster.shutdown()
     assert "a task lost with its worker or node is run again up to 1 time(s)" in output
-    starts = [
-        pid for log in logs for pid in re.findall(r"\(pid (\d+)\)", log.read_text() if log.is_file() else "")
-    ]
-    assert len(starts) == 2 and starts[0] != starts[1]  # killed once, run again in a new worker
+    # The stage's log is on the node that ran it last, and on a node whose stage fetched it as an input.
+    starts = {pid for log in logs if log.is_file() for pid in re.findall(r"\(pid (\d+)\)", log.read_text())}
+    assert len(starts) == 2  # killed once, run again in a new worker
     assert figures(driver) == figures(one_folder)
     assert not (driver.parent / "node").exists() and all(
         str(n) not in texts(driver / "stages") for n in nodes

@@ -113,12 +113,15 @@ class HubBackend:
         from huggingface_hub import hf_hub_download
         from huggingface_hub.errors import EntryNotFoundError
 
-        try:
-            return Path(
-                hf_hub_download(self.repo_id, path, repo_type="dataset", cache_dir=self._cache())
-            ).read_bytes()
-        except EntryNotFoundError:
-            return None
+        # Into a folder of its own each time: a cache shared between reads could answer with a
+        # manifest an upload has since replaced.
+        with tempfile.TemporaryDirectory() as tmp:
+            try:
+                return Path(
+                    hf_hub_download(self.repo_id, path, repo_type="dataset", local_dir=tmp)
+                ).read_bytes()
+            except EntryNotFoundError:
+                return None
 
     def put_folder(self, local: Path, files: list[str], prefix: str) -> None:
         self.api.upload_folder(
@@ -145,9 +148,6 @@ class HubBackend:
             path_or_fileobj=data, path_in_repo=path, repo_id=self.repo_id, repo_type="dataset",
             commit_message=f"lerobot-sirius study: {path}",
         )  # fmt: skip
-
-    def _cache(self) -> str:
-        return str(Path(tempfile.gettempdir()) / "lerobot-sirius-hub-storage")
 
 
 def check_storage(uri: str) -> None:
