@@ -103,9 +103,7 @@ class HubBackend:
     def __init__(self, uri: str):
         from huggingface_hub import HfApi
 
-        self.repo_id = uri.removeprefix(HF_PREFIX).strip("/")
-        if self.repo_id.count("/") != 1:
-            raise SiriusDataError(f"--storage={uri}: give a dataset repo, hf://datasets/USER/NAME")
+        self.repo_id = hub_repo(uri)
         self.api = HfApi()
         self.api.create_repo(self.repo_id, repo_type="dataset", private=True, exist_ok=True)
 
@@ -150,14 +148,21 @@ class HubBackend:
         )  # fmt: skip
 
 
+def hub_repo(uri: str) -> str:
+    """The dataset repo of an ``hf://datasets/USER/NAME`` URI, or a one-line error."""
+    repo_id = uri.removeprefix(HF_PREFIX).strip("/")
+    if not uri.startswith(HF_PREFIX) or repo_id.count("/") != 1:
+        raise SiriusDataError(f"--storage={uri}: give a dataset repo, hf://datasets/USER/NAME")
+    return repo_id
+
+
 def check_storage(uri: str) -> None:
     """A one-line error for a URI no backend takes (an unknown protocol, a missing fsspec package, an
     ``hf://`` address that is not a dataset repo), before anything runs."""
     if uri.startswith("hf://"):
-        if not uri.startswith(HF_PREFIX) or uri.removeprefix(HF_PREFIX).strip("/").count("/") != 1:
-            raise SiriusDataError(f"--storage={uri}: give a dataset repo, hf://datasets/USER/NAME")
-        return
-    FsspecBackend(uri)
+        hub_repo(uri)
+    else:
+        FsspecBackend(uri)
 
 
 def open_backend(uri: str) -> Backend:
