@@ -13,7 +13,7 @@ import pytest
 import torch
 from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.policies.factory import make_pre_post_processors
-from process_groups import group_gone
+from process_groups import group_gone, wait_for_output
 
 from lerobot_sirius.cli import main as cli_main
 from lerobot_sirius.envs.robosuite_env import RobosuiteEnv
@@ -164,10 +164,7 @@ def test_a_signal_mid_episode_stops_a_two_worker_eval_and_leaves_no_process(tmp_
         proc = subprocess.Popen([sys.executable, "-m", "lerobot_sirius", *argv], stdout=subprocess.DEVNULL,
                                 stderr=err, start_new_session=True, env=env)  # fmt: skip
     try:
-        deadline = time.monotonic() + 180
-        while not re.search(r" [1-9]\d*/40 ", stderr.read_text()):
-            assert proc.poll() is None and time.monotonic() < deadline, stderr.read_text()[-1500:]
-            time.sleep(0.05)
+        wait_for_output(proc, stderr, r" [1-9]\d*/40 ", timeout=180)
         os.killpg(proc.pid, sig) if sig == signal.SIGINT else os.kill(proc.pid, sig)
         code = proc.wait(timeout=30)
         gone = time.monotonic() + 10

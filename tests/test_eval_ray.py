@@ -4,14 +4,13 @@ same per-episode outcomes as the local pool for the same seeds, and nothing of R
 
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from process_groups import wait_for_output
 from ray_daemons import ONE_AT_A_TIME, left_running, ray_daemons
 from test_eval import tiny_trained_policy
 
@@ -75,10 +74,7 @@ def test_on_two_nodes_the_policy_is_shipped_and_a_killed_actor_keeps_the_local_p
             proc = subprocess.Popen(
                 [*command, *ray_flags], cwd=driver, stdout=subprocess.DEVNULL, stderr=err, env=ENV
             )
-        deadline = time.monotonic() + 600
-        while not re.search(r" [1-9]/20 ", stderr.read_text()):
-            assert proc.poll() is None and time.monotonic() < deadline, stderr.read_text()[-2000:]
-            time.sleep(0.1)
+        wait_for_output(proc, stderr, r" [1-9]/20 ", timeout=600)
         os.kill(actor_pids()[0], signal.SIGKILL)
         assert proc.wait(timeout=600) == 0, stderr.read_text()[-2000:]
     finally:
@@ -101,10 +97,7 @@ def test_a_signal_mid_evaluation_on_ray_stops_it_with_one_line_and_leaves_nothin
         proc = subprocess.Popen([sys.executable, "-m", "lerobot_sirius", *argv], stdout=subprocess.DEVNULL,
                                 stderr=err, start_new_session=True, env=ENV)  # fmt: skip
     try:
-        deadline = time.monotonic() + 300
-        while not re.search(r" [1-9]\d*/40 ", stderr.read_text()):
-            assert proc.poll() is None and time.monotonic() < deadline, stderr.read_text()[-1500:]
-            time.sleep(0.1)
+        wait_for_output(proc, stderr, r" [1-9]\d*/40 ", timeout=300)
         os.killpg(proc.pid, sig) if sig == signal.SIGINT else os.kill(proc.pid, sig)
         code = proc.wait(timeout=60)
     finally:

@@ -4,7 +4,6 @@ through the commands that use it, in test_eval, test_parallel_recording and test
 
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -12,7 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
-from process_groups import group_gone
+from process_groups import group_gone, wait_for_output
 
 from lerobot_sirius.executor import Exit
 from lerobot_sirius.executor.local import LocalExecutor
@@ -81,10 +80,7 @@ def test_an_evaluation_worker_killed_mid_episode_is_replaced_and_its_seed_run_ag
         proc = subprocess.Popen([*argv, f"--output={tmp_path / 'killed.json'}"], stdout=subprocess.DEVNULL,
                                 stderr=err, start_new_session=True, env=env)  # fmt: skip
     try:
-        deadline = time.monotonic() + 300
-        while not re.search(r" [1-9]/6 ", stderr.read_text()):
-            assert proc.poll() is None and time.monotonic() < deadline, stderr.read_text()[-1500:]
-            time.sleep(0.05)
+        wait_for_output(proc, stderr, r" [1-9]/6 ", timeout=300)
         workers = worker_pids(proc.pid)
         assert len(workers) == 2, workers
         os.kill(workers[0], signal.SIGKILL)
