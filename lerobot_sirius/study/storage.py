@@ -199,7 +199,6 @@ class StageStorage:
     """The stages' folders in ``--storage``, fetched into and put from the output folder ``root``."""
 
     def __init__(self, uri: str, root: Path):
-        self.uri = uri
         self.backend = open_backend(uri)
         self.root = root
 

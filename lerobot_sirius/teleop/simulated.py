@@ -232,7 +232,7 @@ class SimulatedOperator(GatedTeleoperator):
         """How urgently the robot needs this operator by the operator's own judgement (an oracle
         allocator's key, recording/fleet.py): infinite when in control or short of time, else the
         frames its trouble spell has lasted, 0 when there is none. Meaningful while judged."""
-        if self.watch.active or (self.env is not None and self.time_left() <= self.clock_threshold()):
+        if self.watch.active or (self.env is not None and self.time_short()):
             return float("inf")
         since = self.watch.trouble_since
         return 0.0 if since is None else float(self.watch.frame - since + 1)
@@ -270,6 +270,10 @@ class SimulatedOperator(GatedTeleoperator):
         horizon = int(getattr(env, "horizon", 0) or 0)
         elapsed = int(getattr(env, "elapsed_steps", self.watch.frame))
         return horizon - elapsed if horizon else np.iinfo(np.int32).max
+
+    def time_short(self) -> bool:
+        """Whether the time left is at or below the clock's threshold (take over and keep control)."""
+        return self.time_left() <= self.clock_threshold()
 
     def clock_threshold(self) -> float:
         """Time left at or below which the operator takes over at once and keeps control."""
@@ -354,7 +358,7 @@ class SimulatedOperator(GatedTeleoperator):
         return None
 
     def _maybe_take_over(self, stage: int, robot_action: np.ndarray, expert_action: np.ndarray) -> None:
-        if self.time_left() <= self.clock_threshold():
+        if self.time_short():
             self.reason = TIME_SHORT
             self._take_over(stage, hold=TIME_SHORT)
         elif self._time_trouble(stage, robot_action, expert_action):
