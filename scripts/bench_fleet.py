@@ -4,7 +4,9 @@ and seeds, under each allocator (docs/risk.md, "A fleet").
 For each robot count in ``--robots``, operator count in ``--operators`` (at most the robots),
 allocator in ``--allocators`` and fleet seed in ``--fleet-seeds``, it records one fleet session with
 ``lerobot-sirius record --fleet.robots=N --fleet.operators=M --fleet.allocator=A`` (failed attempts
-kept), operators called by help requests (``--teleop.attention=on_request``). A session makes
+kept), operators called by help requests (``--teleop.attention=on_request``). ``risk_preempt`` is
+``risk`` with pre-emption after ``--min-intervention-frames``; ``--reset-frames`` gives every
+allocator hard resets. A session makes
 ``--episodes`` attempts, or, with ``--horizon-frames T``, runs T frames of the fleet's clock
 (Fleet-DAgger's fixed time). With M = N nobody waits, so that setting (always-watch) runs once, under
 the first allocator. Fleet seed k starts the attempt seeds at ``--seed + 1000 k``; every allocator
@@ -14,7 +16,8 @@ Printed per setting and robot: attempts, team success (95 % Wilson CI), attentio
 missed failures and ROHE; with several fleet seeds, per (N, M, allocator) the mean over seeds (95 %
 t interval) of throughput, team success, both ROHEs, attention, missed failures and idle share, and
 each allocator minus the first, paired by seed. Writes the JSON and, with ``--plot``, the timelines
-of fleet seed 0. With ``--out DIR`` each session's result is kept there and a rerun skips it.
+of fleet seed 0. With ``--out DIR`` each session's result is kept there and a rerun skips it; the
+folder keeps the flags its sessions ran with too, and a rerun with other flags is refused.
 
     python scripts/bench_fleet.py --policy RUN/policies/policy_001/checkpoints/last/pretrained_model \\
         --risk RISK/pretrained_model --task NutAssemblySquare --episode-length 400 --episodes 20 \\
@@ -62,6 +65,10 @@ STATE_COLOURS = {
 # Attempts a fixed-time session may make: the fleet's clock, not this cap, ends it.
 FIXED_TIME_ATTEMPTS = 100_000
 SEED_STRIDE = 1000
+# The bench's name for riskiest-first with pre-emption (--fleet.allocator=risk and
+# --fleet.min_intervention_frames), compared like an allocator of its own.
+RISK_PREEMPT = "risk_preempt"
+ALLOCATOR_CHOICES = [*(a.value for a in Allocator), RISK_PREEMPT]
 
 
 @dataclass(frozen=True)
@@ -86,6 +93,16 @@ def settings_of(args: argparse.Namespace) -> list[Setting]:
     return out
 
 
+def allocator_flags(allocator: str, args: argparse.Namespace) -> list[str]:
+    """``record``'s flags for one of ``ALLOCATOR_CHOICES``."""
+    if allocator != RISK_PREEMPT:
+        return [f"--fleet.allocator={allocator}"]
+    return [
+        f"--fleet.allocator={Allocator.RISK}",
+        f"--fleet.min_intervention_frames={args.min_intervention_frames}",
+    ]
+
+
 def record_fleet(args: argparse.Namespace, setting: Setting, root: Path) -> dict:
     """One fleet session; its fleet summary and timeline."""
     timeline = root.with_suffix(".timeline.json")
@@ -95,8 +112,9 @@ def record_fleet(args: argparse.Namespace, setting: Setting, root: Path) -> dict
     argv = [
         *gated_record_argv(seeded, "on_request", root),
         f"--fleet.robots={setting.robots}", f"--fleet.operators={setting.operators}",
-        f"--fleet.allocator={setting.allocator}", f"--fleet.timeline={timeline}",
+        *allocator_flags(setting.allocator, args), f"--fleet.timeline={timeline}",
         f"--fleet.judge_waiting={str(args.judge_waiting).lower()}",
+        f"--fleet.reset_frames={args.reset_frames}",
         *([f"--fleet.horizon_frames={args.horizon_frames}"] if args.horizon_frames is not None else []),
     ]  # fmt: skip
     start = time.perf_counter()
@@ -108,6 +126,24 @@ def record_fleet(args: argparse.Namespace, setting: Setting, root: Path) -> dict
         "wall_s": time.perf_counter() - start,
         "timeline": robot_strings(json.loads(timeline.read_text())["frames"]),
     }
+
+
+# The flags that name a sweep rather than shape its sessions; every other one must match a kept --out.
+SWEEP_FLAGS = ("robots", "operators", "allocators", "fleet_seeds", "out", "json", "plot")
+
+
+def check_out(args: argparse.Namespace) -> None:
+    """Keep in ``--out`` the flags its sessions ran with, and refuse to mix sessions of other flags."""
+    shaping = {k: str(v) for k, v in vars(args).items() if k not in SWEEP_FLAGS}
+    kept = args.out / "bench_flags.json"
+    old = json.loads(kept.read_text()) if kept.is_file() else shaping
+    differ = sorted(k for k in shaping.keys() | old.keys() if shaping.get(k) != old.get(k))
+    if differ:
+        raise SystemExit(
+            f"--out={args.out} holds sessions run with other flags ({', '.join(differ)}): use another --out"
+        )
+    args.out.mkdir(parents=True, exist_ok=True)
+    kept.write_text(json.dumps(shaping, indent=1, sort_keys=True))
 
 
 def cached_fleet(args: argparse.Namespace, setting: Setting, tmp: Path) -> dict:
@@ -223,8 +259,12 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=12, help="attempts per setting (the fleet's, in all)")
     parser.add_argument("--robots", type=int, nargs="+", default=[4])
     parser.add_argument("--operators", type=int, nargs="+", default=[1, 4])
-    parser.add_argument("--allocators", nargs="+", choices=[a.value for a in Allocator], default=["risk"],
-                        help="the first is the one the others are compared with")  # fmt: skip
+    parser.add_argument("--allocators", nargs="+", choices=ALLOCATOR_CHOICES, default=["risk"],
+                        help=f"the first is the one the others are compared with; {RISK_PREEMPT}: risk with "
+                             "pre-emption after --min-intervention-frames")  # fmt: skip
+    parser.add_argument("--min-intervention-frames", type=int, default=40,
+                        help=f"{RISK_PREEMPT}'s --fleet.min_intervention_frames")  # fmt: skip
+    parser.add_argument("--reset-frames", type=int, default=0, help="--fleet.reset_frames (hard resets)")
     parser.add_argument("--fleet-seeds", type=int, nargs="+", default=[0])
     parser.add_argument("--horizon-frames", type=int, default=None, help="fixed time instead of --episodes")
     parser.add_argument("--judge-waiting", action="store_true", help="--fleet.judge_waiting=true")
@@ -234,6 +274,8 @@ def main() -> None:
     parser.add_argument("--json", type=Path, default=None)
     parser.add_argument("--plot", type=Path, default=None, help="PNG of the timelines")
     args = parser.parse_args()
+    if args.out is not None:
+        check_out(args)
     with tempfile.TemporaryDirectory() as tmp:
         settings = [
             cached_fleet(args, s, Path(tmp)) for s in tqdm(settings_of(args), desc="fleets", unit="fleet")

@@ -436,3 +436,48 @@ def test_a_failed_robot_waits_for_an_operator_to_reset_it_before_its_next_attemp
     assert metrics["idle_robot_frames"] == stopped and metrics["idle_share"] == pytest.approx(
         stopped / states.size
     )
+
+
+BENCH_FLEET = Path(__file__).resolve().parents[1] / "scripts" / "bench_fleet.py"
+
+
+def bench_fleet(tmp_path: Path, policy: Path, risk: Path, *extra: str) -> subprocess.CompletedProcess:
+    """``scripts/bench_fleet.py`` on Lift: two robots, one operator, two fleet seeds, a fixed time."""
+    return subprocess.run(
+        [sys.executable, str(BENCH_FLEET), f"--policy={policy}", f"--risk={risk}", "--task=Lift",
+         f"--episode-length={HORIZON}", "--robots", "2", "--operators", "1", "--fleet-seeds", "0", "1",
+         "--horizon-frames=150", "--allocators", "risk", "risk_preempt", "--min-intervention-frames=5",
+         f"--out={tmp_path / 'out'}", f"--json={tmp_path / 'bench.json'}", *extra],
+        capture_output=True, text=True, timeout=900, env={**os.environ, "HF_HUB_OFFLINE": "1"},
+    )  # fmt: skip
+
+
+def test_the_fleet_bench_compares_pre_emption_and_hard_resets_paired_by_seed_and_resumes(
+    tmp_path,
+    weak_policy,  # noqa: F811
+):
+    """The bench's risk_preempt runs the risk allocator with pre-emption and is compared with it seed
+    by seed; --reset-frames gives hard resets; a rerun takes every session from --out, and a rerun
+    with other session flags is refused in one line naming them."""
+    risk = varied_risk(tmp_path / "risk")
+    first = bench_fleet(tmp_path, weak_policy, risk, "--reset-frames=10")
+    assert first.returncode == 0, first.stderr[-3000:]
+    report = json.loads((tmp_path / "bench.json").read_text())
+    sessions = {(s["allocator"], s["fleet_seed"]): s for s in report["fleets"]}
+    assert sorted(sessions) == [("risk", 0), ("risk", 1), ("risk_preempt", 0), ("risk_preempt", 1)]
+    for seed in (0, 1):
+        assert sessions[("risk", seed)]["timeline"] != sessions[("risk_preempt", seed)]["timeline"]
+    resetting = str(int(RobotState.RESETTING))
+    assert any(resetting in robot for s in sessions.values() for robot in s["timeline"])
+    assert all(s["idle_robot_frames"] > 0 for s in sessions.values() if resetting in "".join(s["timeline"]))
+    preempt = next(r for r in report["summary"] if r["allocator"] == "risk_preempt")
+    assert preempt["seeds"] == [0, 1] and "throughput_minus_risk" in preempt
+
+    again = bench_fleet(tmp_path, weak_policy, risk, "--reset-frames=10")
+    assert again.returncode == 0, again.stderr[-3000:]
+    # Each session's wall time is kept with it: a session recorded again would not give the same.
+    assert json.loads((tmp_path / "bench.json").read_text())["fleets"] == report["fleets"]
+
+    other = bench_fleet(tmp_path, weak_policy, risk, "--reset-frames=0")
+    assert other.returncode != 0
+    assert other.stderr.strip().splitlines()[-1].endswith("(reset_frames): use another --out")
