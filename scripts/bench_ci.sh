@@ -15,7 +15,11 @@ if [ -e "$cache/venv-$key" ] || [ -e "$cache/venv313-$key" ]; then
   echo "bench_ci.sh: $cache already holds the venvs of key $key; remove them to time CI from nothing" >&2
   exit 2
 fi
-rm -rf "$out" && mkdir -p "$out"
+if [ -e "$out" ]; then
+  echo "bench_ci.sh: $out exists; name a folder that does not" >&2
+  exit 2
+fi
+mkdir -p "$out"
 if [ "${2:-}" = --remove-system-packages ]; then
   DEBIAN_FRONTEND=noninteractive apt-get remove -y -qq libosmesa6 ffmpeg libavutil57 libavcodec59 \
     libavformat59 libavfilter8 libavdevice59 libswscale6 libswresample4 libpostproc56 >"$out/apt_remove.log" 2>&1
