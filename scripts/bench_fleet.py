@@ -17,7 +17,8 @@ missed failures and ROHE; with several fleet seeds, per (N, M, allocator) the me
 t interval) of throughput, team success, both ROHEs, attention, missed failures and idle share, and
 each allocator minus the first, paired by seed. Writes the JSON and, with ``--plot``, the timelines
 of fleet seed 0. With ``--out DIR`` each session's result is kept there and a rerun skips it; the
-folder keeps the flags its sessions ran with too, and a rerun with other flags is refused.
+folder keeps the flags its sessions ran with too (and a digest of the policy's and predictor's
+weights), and a rerun with other ones is refused.
 
     python scripts/bench_fleet.py --policy RUN/policies/policy_001/checkpoints/last/pretrained_model \\
         --risk RISK/pretrained_model --task NutAssemblySquare --episode-length 400 --episodes 20 \\
@@ -27,6 +28,7 @@ folder keeps the flags its sessions ran with too, and a rerun with other flags i
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import tempfile
@@ -132,9 +134,20 @@ def record_fleet(args: argparse.Namespace, setting: Setting, root: Path) -> dict
 SWEEP_FLAGS = ("robots", "operators", "allocators", "fleet_seeds", "out", "json", "plot")
 
 
+def weights_digest(folder: Path) -> str:
+    """sha256 of a ``pretrained_model`` folder's weights, so that a model saved again in place counts
+    as another flag value."""
+    digest = hashlib.sha256()
+    for path in sorted(folder.glob("*.safetensors")):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def check_out(args: argparse.Namespace) -> None:
-    """Keep in ``--out`` the flags its sessions ran with, and refuse to mix sessions of other flags."""
+    """Keep in ``--out`` the flags its sessions ran with (and the weights they deployed), and refuse
+    to mix sessions of other ones."""
     shaping = {k: str(v) for k, v in vars(args).items() if k not in SWEEP_FLAGS}
+    shaping |= {"policy_weights": weights_digest(args.policy), "risk_weights": weights_digest(args.risk)}
     kept = args.out / "bench_flags.json"
     old = json.loads(kept.read_text()) if kept.is_file() else shaping
     differ = sorted(k for k in shaping.keys() | old.keys() if shaping.get(k) != old.get(k))

@@ -33,9 +33,9 @@ from lerobot_sirius.rounds.layout import RunLayout
 HORIZON = 60
 
 
-def varied_risk(path: Path) -> Path:
+def varied_risk(path: Path, seed: int = 0) -> Path:
     """A linear predictor whose risk differs from robot to robot but fires on every frame (> 0.5)."""
-    torch.manual_seed(0)
+    torch.manual_seed(seed)
     config = RiskModelConfig(
         ["observation.state"], [len(STATE_NAMES)], horizon=20, hidden_dims=[], threshold=0.5
     )
@@ -458,7 +458,8 @@ def test_the_fleet_bench_compares_pre_emption_and_hard_resets_paired_by_seed_and
 ):
     """The bench's risk_preempt runs the risk allocator with pre-emption and is compared with it seed
     by seed; --reset-frames gives hard resets; a rerun takes every session from --out, and a rerun
-    with other session flags is refused in one line naming them."""
+    with other session flags, or with another predictor saved at the same path, is refused in one line
+    naming what differs."""
     risk = varied_risk(tmp_path / "risk")
     first = bench_fleet(tmp_path, weak_policy, risk, "--reset-frames=10")
     assert first.returncode == 0, first.stderr[-3000:]
@@ -481,3 +482,7 @@ def test_the_fleet_bench_compares_pre_emption_and_hard_resets_paired_by_seed_and
     other = bench_fleet(tmp_path, weak_policy, risk, "--reset-frames=0")
     assert other.returncode != 0
     assert other.stderr.strip().splitlines()[-1].endswith("(reset_frames): use another --out")
+    varied_risk(risk, seed=1)  # another predictor saved in place, under the same path
+    moved = bench_fleet(tmp_path, weak_policy, risk, "--reset-frames=10")
+    assert moved.returncode != 0
+    assert moved.stderr.strip().splitlines()[-1].endswith("(risk_weights): use another --out")
