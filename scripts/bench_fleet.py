@@ -28,7 +28,6 @@ weights), and a rerun with other ones is refused.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import tempfile
@@ -53,6 +52,7 @@ from lerobot_sirius.evaluation import wilson_interval
 from lerobot_sirius.formatting import format_table
 from lerobot_sirius.recording.config import Allocator
 from lerobot_sirius.recording.fleet import RobotState
+from lerobot_sirius.rounds.stages import weights_sha256
 from lerobot_sirius.statistics import t_interval
 
 STATE_COLOURS = {
@@ -134,20 +134,12 @@ def record_fleet(args: argparse.Namespace, setting: Setting, root: Path) -> dict
 SWEEP_FLAGS = ("robots", "operators", "allocators", "fleet_seeds", "out", "json", "plot")
 
 
-def weights_digest(folder: Path) -> str:
-    """sha256 of a ``pretrained_model`` folder's weights, so that a model saved again in place counts
-    as another flag value."""
-    digest = hashlib.sha256()
-    for path in sorted(folder.glob("*.safetensors")):
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
 def check_out(args: argparse.Namespace) -> None:
-    """Keep in ``--out`` the flags its sessions ran with (and the weights they deployed), and refuse
-    to mix sessions of other ones."""
+    """Keep in ``--out`` the flags its sessions ran with and the sha256 of the weights they deployed
+    (a model saved again in place counts as another flag value), and refuse to mix sessions of other
+    ones."""
     shaping = {k: str(v) for k, v in vars(args).items() if k not in SWEEP_FLAGS}
-    shaping |= {"policy_weights": weights_digest(args.policy), "risk_weights": weights_digest(args.risk)}
+    shaping |= {"policy_weights": weights_sha256(args.policy), "risk_weights": weights_sha256(args.risk)}
     kept = args.out / "bench_flags.json"
     old = json.loads(kept.read_text()) if kept.is_file() else shaping
     differ = sorted(k for k in shaping.keys() | old.keys() if shaping.get(k) != old.get(k))
